@@ -1,0 +1,43 @@
+# oceanwarp: every target bootstraps its own virtual environment.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+PYTEST_ARGS ?=
+
+.PHONY: venv test test-all render bench golden lint clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+## Run the test suite (the regression of configs/ci/ against golden/ included).
+test: venv
+	$(BIN)/python -m pytest -q -m "not slow and not blender" $(PYTEST_ARGS)
+
+## Everything, slow tests included.
+test-all: venv
+	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+
+## Render configs/default.yaml into out/default/.
+render: venv
+	$(BIN)/oceanwarp render configs/default.yaml -o out/default
+
+## Benchmarks: ratios against peers measured in the same run; writes bench/results.json.
+bench: venv
+	$(BIN)/python bench/run.py --json bench/results.json
+
+## Re-bless every regression golden deliberately (refuses to run in CI).
+golden: venv
+	$(BIN)/oceanwarp bless --all-cases --all -m "$${MSG:-make golden}"
+
+lint: venv
+	$(BIN)/ruff check oceanwarp tests bench
+
+clean:
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .ruff_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,7 @@
+"""`python -m oceanwarp`."""
+
+import sys
+
+from oceanwarp.cli import main
+
+sys.exit(main())

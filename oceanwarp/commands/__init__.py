@@ -1,0 +1,1 @@
+"""One module per subcommand: `setup(parser)` and `run(args, console) -> exit code`."""

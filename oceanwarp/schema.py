@@ -1,0 +1,398 @@
+"""The configuration schema: every field with its unit, its default and its limits.
+
+This module only declares data; loading, merging and error reporting live in
+`oceanwarp.config`. Units are written in square brackets in each description; the
+README's configuration reference is generated from these descriptions.
+
+Conventions: Y is up, the sea surface rests at y = 0. Directions in the horizontal
+plane are angles measured from +X toward +Z, in degrees.
+"""
+
+from __future__ import annotations
+
+import builtins
+import math
+from enum import Enum
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Vec3 = tuple[float, float, float]
+RGB = tuple[
+    Annotated[float, Field(ge=0.0)],
+    Annotated[float, Field(ge=0.0)],
+    Annotated[float, Field(ge=0.0)],
+]
+
+
+class Strict(BaseModel):
+    """Base: unknown keys are errors, NaN is rejected, fields are assigned once."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+def F(default, description: str, **kw):
+    """A field with a default and a description carrying its unit."""
+    return Field(default, description=description, **kw)
+
+
+# --------------------------------------------------------------------------- ocean
+
+
+class SpectrumType(str, Enum):
+    phillips = "phillips"
+    pierson_moskowitz = "pierson_moskowitz"
+    jonswap = "jonswap"
+    tma = "tma"
+
+
+class Spreading(str, Enum):
+    cos2 = "cos2"
+    mitsuyasu = "mitsuyasu"
+    hasselmann = "hasselmann"
+    donelan_banner = "donelan_banner"
+
+
+class Swell(Strict):
+    enabled: bool = F(False, "Add a narrow long-period swell component.")
+    height: float = F(1.0, "Significant wave height of the swell [m].", ge=0.0, le=30.0)
+    period: float = F(12.0, "Peak period of the swell [s].", gt=1.0, le=30.0)
+    direction: float = F(30.0, "Direction the swell travels toward [deg].", ge=-360, le=360)
+    spread: float = F(
+        24.0, "Mitsuyasu cos-2s spreading exponent s of the swell [1]; larger is narrower.",
+        gt=0.0, le=200.0,
+    )
+    gamma: float = F(5.0, "JONSWAP peak enhancement of the swell [1].", ge=1.0, le=10.0)
+
+
+class Spectrum(Strict):
+    type: SpectrumType = F(SpectrumType.jonswap, "Empirical wave spectrum.")
+    wind_speed: float = F(10.0, "Wind speed at 10 m above the sea [m/s].", ge=0.0, le=60.0)
+    wind_direction: float = F(
+        0.0, "Direction the wind blows toward [deg], from +X toward +Z.", ge=-360, le=360
+    )
+    fetch: float = F(300.0, "Fetch, the distance over which the wind blows [km].", gt=0.0,
+                     le=20000.0)
+    gamma: float = F(3.3, "JONSWAP/TMA peak enhancement factor gamma [1].", ge=1.0, le=10.0)
+    sigma_a: float = F(0.07, "JONSWAP peak width below the peak [1].", gt=0.0, le=1.0)
+    sigma_b: float = F(0.09, "JONSWAP peak width above the peak [1].", gt=0.0, le=1.0)
+    spreading: Spreading = F(Spreading.hasselmann, "Directional spreading function.")
+    spread: float = F(
+        10.0, "Mitsuyasu cos-2s exponent s, used when spreading is mitsuyasu [1].",
+        gt=0.0, le=200.0,
+    )
+    against_wind: float = F(
+        1.0,
+        "Factor on the energy of waves travelling against the wind (|angle| > 90 deg) "
+        "[1]; 0 removes them, 1 keeps the spreading function as published.",
+        ge=0.0, le=1.0,
+    )
+    small_wave_cutoff: float = F(
+        0.0, "Phillips small-wave cut-off length l, factor exp(-k^2 l^2) [m].", ge=0.0, le=10.0
+    )
+    phillips_amplitude: float = F(
+        1.0e-3, "Phillips spectrum constant A, used by type phillips only [1].",
+        gt=0.0, le=1.0,
+    )
+    swell: Swell = Field(default_factory=Swell, description="Optional swell component.")
+
+
+class Foam(Strict):
+    threshold: float = F(
+        0.4, "Jacobian below which the surface is breaking and foam forms [1].", ge=-2.0, le=2.0
+    )
+    softness: float = F(0.15, "Width of the Jacobian ramp from no foam to full foam [1].",
+                        gt=0.0, le=2.0)
+    decay: float = F(2.0, "Time constant over which foam fades [s].", gt=0.0, le=60.0)
+    window: float = F(
+        3.0, "How far back in time breaking still leaves foam [s]; frames are independent.",
+        ge=0.0, le=30.0,
+    )
+    window_samples: int = F(
+        4, "Past times sampled inside the window per frame [1].", ge=1, le=32
+    )
+    coverage: float = F(1.0, "Multiplier on foam coverage [1].", ge=0.0, le=10.0)
+
+
+class OceanModel(str, Enum):
+    fft = "fft"
+    noise = "noise"
+
+
+class Noise(Strict):
+    """The seed's first wave source: drifting Perlin layers, some shaped by a sine."""
+
+    octaves: int = F(5, "Number of noise layers [1].", ge=1, le=12)
+    amplitude: float = F(0.8, "Height of the first layer [m].", ge=0.0, le=50.0)
+    wavelength: float = F(40.0, "Feature size of the first layer [m].", gt=0.0, le=10000.0)
+    speed: float = F(1.5, "Drift speed of the first layer [m/s].", ge=0.0, le=100.0)
+    lacunarity: float = F(2.03, "Wavelength ratio between successive layers [1].", gt=1.0,
+                          le=4.0)
+    gain: float = F(0.42, "Amplitude ratio between successive layers [1].", gt=0.0, le=1.0)
+    sine_layers: int = F(2, "How many of the first layers are shaped by a sine [1].", ge=0,
+                         le=12)
+
+
+def _is_power_of_two(n: int) -> bool:
+    return n > 0 and (n & (n - 1)) == 0
+
+
+class Ocean(Strict):
+    model: OceanModel = F(OceanModel.fft, "Wave source: fft (Tessendorf) or noise (seed).")
+    resolution: int = F(256, "FFT grid size N per side of each patch [samples].")
+    patch_size: float = F(400.0, "Side of the largest (first) patch [m].", gt=0.0, le=100000.0)
+    cascades: int = F(3, "Number of patches of decreasing size, summed [1].", ge=1, le=4)
+    cascade_ratio: float = F(
+        7.3, "Size ratio between successive cascade patches [1] (non-integer hides tiling).",
+        gt=1.5, le=64.0,
+    )
+    depth: float = F(math.inf, "Water depth [m]; .inf is deep water.", gt=0.0,
+                     allow_inf_nan=True)
+    choppiness: float = F(1.0, "Horizontal displacement factor lambda [1].", ge=0.0, le=5.0)
+    amplitude_scale: float = F(1.0, "Artistic multiplier on wave heights [1].", ge=0.0,
+                               le=10.0)
+    gravity: float = F(9.81, "Gravitational acceleration [m/s^2].", gt=0.0, le=100.0)
+    capillary: bool = F(False, "Add the capillary term (sigma/rho) k^3 to the dispersion.")
+    surface_tension: float = F(
+        7.28e-5, "Surface tension over density sigma/rho for the capillary term [m^3/s^2].",
+        ge=0.0, le=1.0,
+    )
+    loop_period: float = F(
+        0.0, "Period after which the ocean repeats exactly [s]; 0 disables looping.",
+        ge=0.0, le=100000.0,
+    )
+    spectrum: Spectrum = Field(default_factory=Spectrum, description="The sea state.")
+    foam: Foam = Field(default_factory=Foam, description="Whitecaps from the Jacobian.")
+    noise: Noise = Field(default_factory=Noise, description="Used when model is noise.")
+
+    @field_validator("resolution")
+    @classmethod
+    def _power_of_two(cls, v: int) -> int:
+        if not (_is_power_of_two(v) and 16 <= v <= 4096):
+            raise ValueError(f"must be a power of two between 16 and 4096, got {v}")
+        return v
+
+
+# --------------------------------------------------------------------------- camera
+
+
+class Interpolation(str, Enum):
+    linear = "linear"
+    smooth = "smooth"
+
+
+class CameraKey(Strict):
+    time: float = F(0.0, "Time of this key [s].", ge=-1e6, le=1e6)
+    position: Vec3 | None = F(None, "Camera position at this key [m].")
+    look_at: Vec3 | None = F(None, "Point looked at, at this key [m].")
+    fov: float | None = F(None, "Vertical field of view at this key [deg].", gt=0.0, lt=180.0)
+
+
+class Camera(Strict):
+    position: Vec3 = F((0.0, 6.0, 0.0), "Eye position [m], Y up.")
+    look_at: Vec3 | None = F((0.0, 2.0, -100.0), "Point the camera looks at [m].")
+    yaw: float | None = F(
+        None, "Heading [deg] from +X toward +Z; with pitch, used instead of look_at.",
+        ge=-360, le=360,
+    )
+    pitch: float = F(0.0, "Elevation of the view direction [deg], used with yaw.", ge=-90,
+                     le=90)
+    roll: float = F(0.0, "Roll about the view direction [deg].", ge=-180, le=180)
+    fov: float = F(50.0, "Vertical field of view [deg].", gt=0.0, lt=180.0)
+    keys: list[CameraKey] = F([], "Keyframes over time; fields omitted keep the base value.")
+    interpolation: Interpolation = F(Interpolation.smooth, "Interpolation between keys.")
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.yaw is None and self.look_at is not None:
+            d = [a - b for a, b in zip(self.look_at, self.position, strict=True)]
+            if math.sqrt(sum(x * x for x in d)) < 1e-6:
+                raise ValueError("look_at must differ from position")
+        times = [k.time for k in self.keys]
+        if times != sorted(times):
+            raise ValueError("keys must be in increasing time order")
+        return self
+
+
+# --------------------------------------------------------------------------- light
+
+
+class Sun(Strict):
+    elevation: float = F(30.0, "Sun elevation above the horizon [deg].", ge=-90.0, le=90.0)
+    azimuth: float = F(
+        -90.0, "Sun azimuth [deg] from +X toward +Z (-90 is straight ahead of the default "
+        "camera, which looks toward -Z).", ge=-360, le=360,
+    )
+    temperature: float = F(5778.0, "Blackbody temperature of the sun's colour [K].",
+                           ge=1000.0, le=40000.0)
+    intensity: float = F(1.0, "Sun irradiance multiplier [relative].", ge=0.0, le=1000.0)
+    angular_diameter: float = F(0.53, "Apparent diameter of the sun disk [deg].", gt=0.0,
+                                le=20.0)
+
+
+class Sky(Strict):
+    turbidity: float = F(2.5, "Preetham turbidity [1] (2 clear, 10 hazy).", ge=1.7, le=10.0)
+    intensity: float = F(1.0, "Sky radiance multiplier [relative].", ge=0.0, le=1000.0)
+    fog_density: float = F(
+        2.0e-5, "Aerial perspective extinction toward the horizon [1/m].", ge=0.0, le=1.0
+    )
+
+
+# --------------------------------------------------------------------------- water
+
+
+class Water(Strict):
+    ior: float = F(1.333, "Index of refraction of water [1].", ge=1.0, le=3.0)
+    roughness: float = F(0.08, "Perceptual GGX roughness of the resolved surface [1].",
+                         ge=0.0, le=1.0)
+    absorption: RGB | None = F(
+        None,
+        "Beer-Lambert absorption per channel [1/m]; null computes pure water from its "
+        "spectral absorption (Pope and Fry 1997) with colour-science.",
+    )
+    scatter_color: RGB = F((0.02, 0.09, 0.08), "Subsurface scattering colour Css [1].")
+    sss_crest: float = F(2.0, "Crest back-scatter strength k1 [1].", ge=0.0, le=100.0)
+    sss_view: float = F(0.5, "View-facing scatter strength k2 [1].", ge=0.0, le=100.0)
+    sss_ambient: float = F(0.15, "Sun-facing ambient scatter strength k3 [1].", ge=0.0,
+                           le=100.0)
+    sss_height_scale: float = F(
+        0.25, "Wave height that gives full crest scattering [m^-1 factor on height].",
+        ge=0.0, le=100.0,
+    )
+    foam_color: RGB = F((0.9, 0.9, 0.88), "Albedo of foam [1].")
+    foam_roughness: float = F(0.9, "Roughness of foam [1].", ge=0.0, le=1.0)
+    shadows: bool = F(True, "Scene objects cast shadows on the water.")
+
+
+# --------------------------------------------------------------------------- scene
+
+
+class ObjectShape(str, Enum):
+    sphere = "sphere"
+    box = "box"
+    capsule = "capsule"
+
+
+class Material(Strict):
+    albedo: RGB = F((0.8, 0.2, 0.1), "Base colour [1].")
+    roughness: float = F(0.4, "Perceptual roughness [1].", ge=0.0, le=1.0)
+    metallic: float = F(0.0, "Metalness [1].", ge=0.0, le=1.0)
+
+
+class SceneObject(Strict):
+    shape: ObjectShape = F(ObjectShape.sphere, "Signed-distance primitive.")
+    position: Vec3 = F((0.0, 0.0, -30.0), "Centre [m] (y is ignored when float is true).")
+    size: Vec3 = F(
+        (1.0, 1.0, 1.0),
+        "Sphere: radius in x; box: half extents; capsule: radius in x, half length in y [m].",
+    )
+    rotation: Vec3 = F((0.0, 0.0, 0.0), "Euler rotation XYZ [deg].")
+    draft: builtins.float = F(0.0, "How far the centre sits below the surface when floating [m].",
+                     ge=-100.0, le=100.0)
+    material: Material = Field(default_factory=Material, description="Surface material.")
+    # In this class body the name `float` is this field, hence builtins.float above.
+    float: bool = F(False, "Ride the waves: placed at the ocean height, tilted to its normal.")
+
+    @field_validator("size")
+    @classmethod
+    def _positive(cls, v):
+        if any(x <= 0 for x in v):
+            raise ValueError(f"every size component must be > 0, got {list(v)}")
+        return v
+
+
+class Scene(Strict):
+    objects: list[SceneObject] = F([], "Spheres, boxes and capsules in the scene.")
+
+
+# --------------------------------------------------------------------------- render
+
+
+class Tonemap(str, Enum):
+    aces = "aces"
+    agx = "agx"
+    none = "none"
+
+
+class Filter(str, Enum):
+    box = "box"
+    gaussian = "gaussian"
+
+
+class Render(Strict):
+    width: int = F(1280, "Image width [px].", ge=1, le=16384)
+    height: int = F(720, "Image height [px].", ge=1, le=16384)
+    samples: int = F(1, "Samples per pixel [1].", ge=1, le=1024)
+    filter: Filter = F(Filter.box, "Pixel reconstruction filter.")
+    filter_width: float = F(1.0, "Gaussian filter standard deviation [px].", gt=0.0, le=4.0)
+    exposure: float = F(0.0, "Exposure [EV].", ge=-20.0, le=20.0)
+    tonemap: Tonemap = F(Tonemap.aces, "Display tonemap.")
+    png_bits: Literal[8, 16] = F(8, "Bit depth of display PNG frames [bit].")
+    max_distance: float = F(20000.0, "Far limit of the ray march [m].", gt=0.0, le=1e7)
+    max_steps: int = F(160, "Ray march step limit [1].", ge=8, le=10000)
+    march_safety: float = F(0.5, "Fraction of the height gap taken per march step [1].",
+                            gt=0.0, le=1.0)
+    refine_steps: int = F(8, "Bisection/false-position steps after bracketing [1].", ge=0,
+                          le=64)
+    displacement_iterations: int = F(
+        3, "Fixed-point steps inverting the choppy displacement [1].", ge=0, le=16
+    )
+    march_cascades: int = F(
+        2, "Cascades used while marching (shading uses all) [1].", ge=1, le=4
+    )
+    normal_filter: float = F(
+        1.0, "Growth of the shading normal footprint with distance [1].", ge=0.0, le=100.0
+    )
+
+
+# --------------------------------------------------------------------------- time, output
+
+
+class Animation(Strict):
+    fps: float = F(24.0, "Frames per second [1/s].", gt=0.0, le=1000.0)
+    start: float = F(0.0, "Time of frame 0 [s].", ge=-1e6, le=1e6)
+    frames: int = F(1, "Number of frames; frame i is at time start + i/fps [1].", ge=1,
+                    le=1_000_000)
+
+
+class Output(Strict):
+    dir: str = F("out/default", "Output folder, relative to the working directory.")
+    name: str = F("frame", "File name stem: frames are NAME.####.exr and NAME.####.png.",
+                  min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
+    exr: bool = F(True, "Write linear half-float EXR frames.")
+    png: bool = F(True, "Write display-referred PNG frames.")
+
+
+class Regress(Strict):
+    """Per-case regression settings (see `oceanwarp regress`)."""
+
+    frames: str | None = F(None, "Frames compared, START:END[:STEP]; null = all.")
+    ssim_mean: float = F(0.985, "Minimum mean SSIM of a frame [1].", ge=0.0, le=1.0)
+    ssim_floor: float = F(0.80, "SSIM below which a pixel counts as bad [1].", ge=-1.0,
+                          le=1.0)
+    ssim_bad_fraction: float = F(0.002, "Largest allowed fraction of bad SSIM pixels [1].",
+                                 ge=0.0, le=1.0)
+    abs_fail: float = F(0.06, "Per-pixel absolute difference that counts as failing [1].",
+                        ge=0.0, le=1.0)
+    abs_fail_fraction: float = F(0.01, "Largest allowed fraction of failing pixels [1].",
+                                 ge=0.0, le=1.0)
+    abs_hard: float = F(0.5, "Any pixel differing more than this fails the frame [1].",
+                        ge=0.0, le=1.0)
+
+
+class Config(Strict):
+    seed: int = F(1, "Random seed of the ocean [1].", ge=0, le=2**63 - 1)
+    ocean: Ocean = Field(default_factory=Ocean, description="The simulated sea.")
+    camera: Camera = Field(default_factory=Camera, description="The view.")
+    sun: Sun = Field(default_factory=Sun, description="Direct light.")
+    sky: Sky = Field(default_factory=Sky, description="Sky dome and aerial perspective.")
+    water: Water = Field(default_factory=Water, description="Optical properties of water.")
+    scene: Scene = Field(default_factory=Scene, description="Objects in the water.")
+    render: Render = Field(default_factory=Render, description="Image settings.")
+    animation: Animation = Field(default_factory=Animation, description="Timing.")
+    output: Output = Field(default_factory=Output, description="Where frames go.")
+    regress: Regress = Field(default_factory=Regress, description="Regression thresholds.")
+
+    def frame_time(self, frame: int) -> float:
+        """Time of frame `frame` [s]."""
+        return self.animation.start + frame / self.animation.fps

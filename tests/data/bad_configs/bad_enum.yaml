@@ -1,0 +1,3 @@
+ocean:
+  spectrum:
+    type: jonswapp

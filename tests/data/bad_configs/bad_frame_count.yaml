@@ -1,0 +1,2 @@
+animation:
+  frames: 0

@@ -1,0 +1,2 @@
+ocean:
+  depth: [10]

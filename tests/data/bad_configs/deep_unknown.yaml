@@ -1,0 +1,4 @@
+scene:
+  objects:
+    - shape: sphere
+      radius: 2

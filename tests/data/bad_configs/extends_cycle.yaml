@@ -1,0 +1,2 @@
+extends: _cycle_b.yaml
+seed: 2

@@ -1,0 +1,2 @@
+render:
+  exposure: .inf

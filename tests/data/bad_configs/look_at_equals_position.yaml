@@ -1,0 +1,3 @@
+camera:
+  position: [0, 5, 0]
+  look_at: [0, 5, 0]

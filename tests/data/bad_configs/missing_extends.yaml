@@ -1,0 +1,2 @@
+extends: does_not_exist.yaml
+seed: 2

@@ -1,0 +1,2 @@
+ocean:
+  patch_size: -50

@@ -1,0 +1,4 @@
+seed: 1
+ocean:
+  resolution: 64
+name: "ÿþ"

@@ -1,0 +1,3 @@
+# a storm
+ocean:
+  resolution: 300

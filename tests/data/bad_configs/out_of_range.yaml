@@ -1,0 +1,2 @@
+ocean:
+  choppiness: 7.5

@@ -1,0 +1,3 @@
+ocean:
+  resolution: 256
+   choppiness: 1

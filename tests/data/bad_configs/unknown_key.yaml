@@ -1,0 +1,3 @@
+ocean:
+  spectum:
+    type: jonswap

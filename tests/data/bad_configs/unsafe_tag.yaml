@@ -1,0 +1,1 @@
+seed: !!python/object/apply:os.system ["echo pwned"]
