@@ -204,3 +204,13 @@ def test_paths_in_messages_are_as_given(monkeypatch, tmp_path):
     with pytest.raises(config.ConfigError) as e:
         config.load("c.yaml")
     assert str(e.value).startswith("c.yaml:1:7: seed:")
+
+
+def test_readme_reference_matches_schema():
+    from oceanwarp import schema_doc
+
+    text = (ROOT / "README.md").read_text()
+    a = text.index(schema_doc.BEGIN) + len(schema_doc.BEGIN)
+    b = text.index(schema_doc.END)
+    assert text[a:b].strip() == schema_doc.reference().strip(), \
+        "README config reference is stale: run python -m oceanwarp.schema_doc README.md"
