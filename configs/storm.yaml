@@ -1,0 +1,26 @@
+# A gale: high wind over a long fetch, steep choppy seas and whitecaps, overcast light.
+extends: default.yaml
+seed: 11
+ocean:
+  patch_size: 900.0
+  choppiness: 1.6
+  spectrum:
+    type: jonswap
+    wind_speed: 24.0
+    fetch: 600.0
+    spreading: donelan_banner
+  foam:
+    threshold: 0.55
+    coverage: 1.3
+camera:
+  position: [0.0, 14.0, 0.0]
+  look_at: [0.0, 6.0, -120.0]
+sun:
+  elevation: 18.0
+  intensity: 0.5
+sky:
+  turbidity: 8.0
+  fog_density: 1.2e-4
+output:
+  dir: out/storm
+  name: storm
