@@ -1,7 +1,8 @@
 """The `oceanwarp` command line: subcommands, shared flags, errors -> exit codes.
 
 Exit codes: 0 success, 1 a check or regression failed, 2 bad usage or bad config,
-3 missing input (e.g. a golden), 130 interrupted. Errors are one line on stderr,
+3 missing input (e.g. a golden), 130 interrupted (SIGINT),
+143 terminated (SIGTERM). Errors are one line on stderr,
 with no traceback unless `--debug` is given.
 
 Only the standard library and the config layer are imported at start-up, so
@@ -16,6 +17,15 @@ import sys
 from oceanwarp import __version__
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MISSING, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so cleanup runs as for Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
 
 
 class CommandError(Exception):
@@ -227,7 +237,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     console = Console(args.verbosity)
+    import signal
+    import threading
+
     from oceanwarp.config import ConfigError
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
 
     try:
         if hasattr(args, "device"):
@@ -244,8 +260,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         return e.code
+    except Terminated:
+        console.error("terminated; finished frames are intact, no partial file was left")
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
-        console.error("interrupted")
+        console.error("interrupted; finished frames are intact, no partial file was left")
         return EXIT_INTERRUPTED
     except OSError as e:
         console.error(str(e) if not e.filename else f"{e.filename}: {e.strerror}")

@@ -49,7 +49,8 @@ class ConfigIssue:
 
     def __str__(self) -> str:
         key = self.key or "(document)"
-        return f"{self.location}: {key}: {self.message}"
+        message = " ".join(self.message.split())  # always one line
+        return f"{self.location}: {key}: {message}"
 
 
 class ConfigError(Exception):
@@ -166,6 +167,13 @@ def parse_yaml(text: str | bytes, file: str, issues: list[ConfigIssue]) -> Docum
         loc = comp.loc(mark) if mark else origin
         msg = (e.problem or e.context or "invalid YAML").strip()
         issues.append(ConfigIssue(loc, "", f"YAML syntax error: {msg}"))
+        return None
+    except yaml.reader.ReaderError as e:
+        line = text.count("\n", 0, e.position) + 1
+        col = e.position - (text.rfind("\n", 0, e.position) + 1) + 1
+        ch = e.character if isinstance(e.character, int) else ord(e.character)
+        issues.append(ConfigIssue(Location(file, line, col), "",
+                                  f"control character 0x{ch:02x} is not allowed in YAML"))
         return None
     except yaml.YAMLError as e:
         issues.append(ConfigIssue(origin, "", f"YAML error: {e}"))

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import builtins
 import math
-from enum import Enum
+from enum import StrEnum
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -39,14 +39,14 @@ def F(default, description: str, **kw):
 # --------------------------------------------------------------------------- ocean
 
 
-class SpectrumType(str, Enum):
+class SpectrumType(StrEnum):
     phillips = "phillips"
     pierson_moskowitz = "pierson_moskowitz"
     jonswap = "jonswap"
     tma = "tma"
 
 
-class Spreading(str, Enum):
+class Spreading(StrEnum):
     cos2 = "cos2"
     mitsuyasu = "mitsuyasu"
     hasselmann = "hasselmann"
@@ -114,7 +114,7 @@ class Foam(Strict):
     coverage: float = F(1.0, "Multiplier on foam coverage [1].", ge=0.0, le=10.0)
 
 
-class OceanModel(str, Enum):
+class OceanModel(StrEnum):
     fft = "fft"
     noise = "noise"
 
@@ -176,7 +176,7 @@ class Ocean(Strict):
 # --------------------------------------------------------------------------- camera
 
 
-class Interpolation(str, Enum):
+class Interpolation(StrEnum):
     linear = "linear"
     smooth = "smooth"
 
@@ -267,7 +267,7 @@ class Water(Strict):
 # --------------------------------------------------------------------------- scene
 
 
-class ObjectShape(str, Enum):
+class ObjectShape(StrEnum):
     sphere = "sphere"
     box = "box"
     capsule = "capsule"
@@ -308,13 +308,13 @@ class Scene(Strict):
 # --------------------------------------------------------------------------- render
 
 
-class Tonemap(str, Enum):
+class Tonemap(StrEnum):
     aces = "aces"
     agx = "agx"
     none = "none"
 
 
-class Filter(str, Enum):
+class Filter(StrEnum):
     box = "box"
     gaussian = "gaussian"
 
