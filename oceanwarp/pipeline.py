@@ -77,11 +77,62 @@ def frame_is_done(paths: tuple[Path | None, Path | None]) -> bool:
     return all(p is None or image_is_complete(p) for p in paths)
 
 
-def render_sequence(cfg: Config, frames: FrameRange, out_dir: Path, device: str = "cpu",
-                    resume: bool = False, verbosity: int = 0,
-                    threads: int | None = None) -> list[FrameResult]:
-    """Render `frames` into `out_dir` as NAME.####.exr / .png; returns what was done."""
+# One FrameRenderer per process, reused by every frame a worker renders.
+_RENDERERS: dict[tuple, FrameRenderer] = {}
+
+
+def cached_renderer(cfg: Config, device: str, threads: int | None) -> FrameRenderer:
+    key = (config_hash(cfg), cfg.render.width, cfg.render.height, device, threads)
+    fr = _RENDERERS.get(key)
+    if fr is None:
+        _RENDERERS.clear()  # one config at a time per process: bounded memory
+        fr = _RENDERERS[key] = FrameRenderer(cfg, device=device, threads=threads)
+    return fr
+
+
+@dataclass(frozen=True)
+class RenderTask:
+    """Render one frame; picklable, so it runs the same in any worker or on a cluster."""
+
+    config: dict  # plain data, validated again where it runs
+    out_dir: str
+    device: str = "cpu"
+    threads: int | None = None
+    gather: bool = False  # return pixels to the caller instead of writing files
+
+    def __call__(self, frame: int):
+        from oceanwarp.config import from_dict
+
+        cfg = from_dict(self.config)
+        fr = cached_renderer(cfg, self.device, self.threads)
+        linear = fr.linear(frame)
+        display = fr.display(linear)
+        if self.gather:
+            return frame, linear, display, fr.metadata(frame)
+        return write_frame(cfg, Path(self.out_dir), frame, linear, display, fr.metadata(frame))
+
+
+def write_frame(cfg: Config, out_dir: Path, frame: int, linear, display, meta) -> FrameResult:
     from oceanwarp.io import images
+
+    exr, png = frame_paths(cfg, out_dir, frame)
+    if exr is not None:
+        images.write_exr(exr, linear, meta)
+    if png is not None:
+        images.write_png(png, display, bits=cfg.render.png_bits, metadata=meta)
+    return FrameResult(frame, cfg.frame_time(frame), exr, png)
+
+
+def render_sequence(cfg: Config, frames: FrameRange, out_dir: Path, device: str = "cpu",
+                    resume: bool = False, verbosity: int = 0, plan=None,
+                    gather: bool = False) -> list[FrameResult]:
+    """Render `frames` into `out_dir` as NAME.####.exr / .png; returns what was done.
+
+    `plan` (a `scheduler.Plan`) says where frames run; by default every core of this
+    machine is used. With `gather`, workers send pixels back and this process writes.
+    """
+    from oceanwarp import scheduler
+    from oceanwarp.config import to_dict
     from oceanwarp.progress import progress
 
     out_dir = Path(out_dir)
@@ -91,20 +142,18 @@ def render_sequence(cfg: Config, frames: FrameRange, out_dir: Path, device: str 
         if resume and frame_is_done(paths):
             results.append(FrameResult(f, cfg.frame_time(f), *paths, skipped=True))
         else:
-            todo.append((f, paths))
+            todo.append(f)
     if not todo:
         return results
-    fr = FrameRenderer(cfg, device=device, threads=threads)
+    plan = plan or scheduler.default_plan(len(todo))
+    task = RenderTask(to_dict(cfg), str(out_dir), device, plan.threads_per_worker()
+                      if plan.backend != "serial" else plan.threads, gather)
     with progress(len(todo), "render", verbosity) as bar:
-        for f, (exr, png) in todo:
-            linear = fr.linear(f)
-            meta = fr.metadata(f)
-            if exr is not None:
-                images.write_exr(exr, linear, meta)
-            if png is not None:
-                images.write_png(png, fr.display(linear), bits=cfg.render.png_bits,
-                                 metadata=meta)
-            results.append(FrameResult(f, cfg.frame_time(f), exr, png))
-            bar.advance(f"frame {f}")
+        for r in scheduler.run(task, todo, plan):
+            if gather:
+                frame, linear, display, meta = r
+                r = write_frame(cfg, out_dir, frame, linear, display, meta)
+            results.append(r)
+            bar.advance(f"frame {r.frame}")
     results.sort(key=lambda r: r.frame)
     return results

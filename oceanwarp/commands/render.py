@@ -15,8 +15,7 @@ def setup(p) -> None:
     cli.add_device_arg(p)
     p.add_argument("--resume", action="store_true",
                    help="skip frames whose files already exist and read back complete")
-    p.add_argument("--threads", type=int, metavar="N",
-                   help="CPU threads per frame (default: all cores)")
+    cli.add_parallel_args(p)
 
 
 def run(args, console: cli.Console) -> int:
@@ -31,9 +30,15 @@ def run(args, console: cli.Console) -> int:
         warp_runtime.check_device(args.device)
     except ValueError as e:
         raise cli.CommandError(str(e)) from None
-    results = pipeline.render_sequence(cfg, frames, out, device=args.device,
-                                       resume=args.resume, verbosity=args.verbosity,
-                                       threads=args.threads)
+    from oceanwarp.scheduler import SchedulerError
+
+    plan = cli.parallel_plan(args, len(frames))
+    try:
+        results = pipeline.render_sequence(cfg, frames, out, device=args.device,
+                                           resume=args.resume, verbosity=args.verbosity,
+                                           plan=plan, gather=args.gather)
+    except SchedulerError as e:
+        raise cli.CommandError(str(e), cli.EXIT_FAILED) from None
     done = sum(not r.skipped for r in results)
     skipped = len(results) - done
     console.info(f"rendered {done} frame(s) into {out}" +
