@@ -35,8 +35,14 @@ class _Plain:
 
 class _Rich:
     def __init__(self, total: int, label: str, unit: str):
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                   TimeElapsedColumn, TimeRemainingColumn)
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self._p = Progress(
             TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
