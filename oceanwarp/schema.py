@@ -99,7 +99,8 @@ class Spectrum(Strict):
 
 class Foam(Strict):
     threshold: float = F(
-        0.4, "Jacobian below which the surface is breaking and foam forms [1].", ge=-2.0, le=2.0
+        0.65, "Jacobian below which the surface is breaking and foam forms [1] (each "
+        "cascade's own Jacobian).", ge=-2.0, le=2.0
     )
     softness: float = F(0.15, "Width of the Jacobian ramp from no foam to full foam [1].",
                         gt=0.0, le=2.0)
