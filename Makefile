@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: venv test test-all render bench golden lint clean
+.PHONY: venv blender-venv test test-all render bench golden lint clean
 
 venv: $(STAMP)
 
@@ -15,9 +15,14 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+## Blender as a Python module, for the USD import test (large: ~0.5 GB download).
+blender-venv:
+	bash tools/setup_blender_venv.sh
+
 ## Run the test suite (the regression of configs/ci/ against golden/ included).
+## The Blender import test runs when .venv-blender exists (make blender-venv; CI does).
 test: venv
-	$(BIN)/python -m pytest -q -m "not slow and not blender" $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -m "not slow" $(PYTEST_ARGS)
 
 ## Everything, slow tests included.
 test-all: venv
@@ -39,5 +44,5 @@ lint: venv
 	$(BIN)/ruff check oceanwarp tests bench
 
 clean:
-	rm -rf $(VENV) out build *.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) .venv-blender out build *.egg-info .pytest_cache .ruff_cache .cache
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

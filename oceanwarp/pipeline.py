@@ -123,6 +123,14 @@ def write_frame(cfg: Config, out_dir: Path, frame: int, linear, display, meta) -
     return FrameResult(frame, cfg.frame_time(frame), exr, png)
 
 
+def remove_stale_temporaries(paths) -> None:
+    """Delete temporary files a killed run left for these frames (see images.atomic_path)."""
+    for p in paths:
+        if p is not None and p.parent.is_dir():
+            for tmp in p.parent.glob(f".{p.name}.*.tmp*"):
+                tmp.unlink(missing_ok=True)
+
+
 def render_sequence(cfg: Config, frames: FrameRange, out_dir: Path, device: str = "cpu",
                     resume: bool = False, verbosity: int = 0, plan=None,
                     gather: bool = False) -> list[FrameResult]:
@@ -143,6 +151,8 @@ def render_sequence(cfg: Config, frames: FrameRange, out_dir: Path, device: str 
             results.append(FrameResult(f, cfg.frame_time(f), *paths, skipped=True))
         else:
             todo.append(f)
+            if resume:
+                remove_stale_temporaries(paths)
     if not todo:
         return results
     plan = plan or scheduler.default_plan(len(todo))
