@@ -8,7 +8,9 @@ interrupted run never leaves a truncated image under a final name.
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -36,9 +38,40 @@ def _read_umask() -> int:
 _FILE_MODE = 0o666 & ~_read_umask()  # what open() would give; mkstemp gives 0600
 
 
+_DEFERRED = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def _signals_deferred():
+    """Hold SIGINT/SIGTERM until the block ends, so a file is either whole or absent.
+
+    The signal stays pending and is handled (KeyboardInterrupt, or our SIGTERM
+    handler) as soon as the write and rename are done.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 @contextmanager
 def atomic_path(path: str | Path, suffix: str | None = None):
-    """Yield a temporary path beside `path`; rename it onto `path` only on success."""
+    """Yield a temporary path beside `path`; rename it onto `path` only on success.
+
+    SIGINT and SIGTERM are deferred while the file is written, so an interrupted
+    run leaves either the finished file or nothing, never a temporary.
+    """
+    with _signals_deferred():
+        with _atomic_path(path, suffix) as tmp:
+            yield tmp
+
+
+@contextmanager
+def _atomic_path(path: str | Path, suffix: str | None = None):
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
