@@ -1,0 +1,129 @@
+"""Render benchmark: ms per frame at 640x360 and 1920x1080, 1 and 4 samples per pixel.
+
+Usage: python bench/bench_render.py [--quick] [--json PATH]
+
+Renders configs/default.yaml (the FFT ocean of `oceanwarp.ocean.simulate` when it is
+importable, else an analytic frame) with the renderer's default thread count. Every
+timing is the median of >= 3 renders after a warm-up render (compile and allocation
+excluded), with min and max. Peers measured in the same run: one numpy.fft.ifft2 of
+512 x 512 complex64, and a minimal Warp kernel that writes every pixel of the image --
+absolute times on shared machines vary by ~30 %, ratios to same-run peers less.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+SIZES = [(640, 360), (1920, 1080)]
+SAMPLES = [1, 4]
+
+
+def _timed(fn, repeats: int) -> dict:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return {"median_ms": statistics.median(times), "min_ms": min(times), "max_ms": max(times),
+            "repeats": repeats}
+
+
+def _frame(cfg):
+    try:
+        from oceanwarp.ocean.simulate import make_ocean
+    except ImportError:
+        make_ocean = None
+    if make_ocean is not None:
+        return make_ocean(cfg, device="cpu").frame(0.0), "fft ocean (simulate.make_ocean)"
+    from oceanwarp.ocean.sampling import analytic_frame
+
+    rng = np.random.default_rng(1)
+    waves = [(0.6 / (1 + i), int(rng.integers(-12, 12)), int(rng.integers(1, 12)),
+              rng.uniform(0, 2 * np.pi)) for i in range(16)]
+    return analytic_frame(waves, patch_size=200.0, n=256), "analytic frame (16 sinusoids)"
+
+
+def _peers(width: int, height: int, repeats: int) -> dict:
+    import warp as wp
+
+    x = (np.random.default_rng(0).standard_normal((512, 512))
+         + 1j * np.random.default_rng(1).standard_normal((512, 512))).astype(np.complex64)
+    fft = _timed(lambda: np.fft.ifft2(x), max(repeats, 5))
+
+    @wp.kernel
+    def touch(out: wp.array2d(dtype=wp.vec3)):
+        j, i = wp.tid()
+        out[j, i] = wp.vec3(float(i), float(j), 0.0)
+
+    out = wp.empty((height, width), dtype=wp.vec3, device="cpu")
+    touch_t = _timed(lambda: wp.launch(touch, dim=(height, width), inputs=[out], device="cpu"),
+                     max(repeats, 5))
+    return {"numpy_ifft2_512_ms": fft["median_ms"], f"touch_{width}x{height}_ms":
+            touch_t["median_ms"]}
+
+
+def run(quick: bool = False) -> dict:
+    from oceanwarp.warp_runtime import init
+
+    init()
+    from oceanwarp.config import load
+    from oceanwarp.render.renderer import Renderer
+
+    base = load(ROOT / "configs" / "default.yaml")
+    frame, source = _frame(base)
+    repeats = 3 if quick else 5
+    cases = [(640, 360, 1), (1920, 1080, 1)] if quick else [
+        (w, h, s) for (w, h) in SIZES for s in SAMPLES]
+    peers = _peers(1920, 1080, repeats)
+    results = {"frame": source, "threads": None, "cases": [], "peers": peers}
+    print(f"frame: {source}; peers: numpy ifft2 512^2 {peers['numpy_ifft2_512_ms']:.2f} ms, "
+          f"touch 1920x1080 {peers['touch_1920x1080_ms']:.2f} ms")
+    print(f"{'size':>10} {'spp':>4} {'median ms':>10} {'min':>8} {'max':>8} {'ms/sample':>10} "
+          f"{'x ifft2':>8} {'march':>6} {'refine':>6}")
+    for w, h, spp in cases:
+        cfg = load(ROOT / "configs" / "default.yaml",
+                   [f"render.width={w}", f"render.height={h}", f"render.samples={spp}"])
+        r = Renderer(cfg, device="cpu")
+        results["threads"] = r.threads
+        t = _timed(lambda r=r: r.render(frame, 0.0), repeats)
+        steps = r.march_steps()
+        hits = r.hits()[..., 3] == 1
+        march = float(steps[..., 0][hits].mean()) if hits.any() else 0.0
+        refine = float(steps[..., 1][hits].mean()) if hits.any() else 0.0
+        row = {"width": w, "height": h, "samples": spp, **t,
+               "ms_per_sample": t["median_ms"] / spp,
+               "ratio_to_numpy_ifft2_512": t["median_ms"] / peers["numpy_ifft2_512_ms"],
+               "mean_march_steps": march, "mean_refine_steps": refine}
+        results["cases"].append(row)
+        print(f"{w:>5}x{h:<4} {spp:>4} {t['median_ms']:>10.1f} {t['min_ms']:>8.1f} "
+              f"{t['max_ms']:>8.1f} {row['ms_per_sample']:>10.1f} "
+              f"{row['ratio_to_numpy_ifft2_512']:>8.1f} {march:>6.1f} {refine:>6.1f}")
+    return results
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="1 spp only, 3 repeats")
+    ap.add_argument("--json", type=Path, help="write the results here")
+    args = ap.parse_args(argv)
+    results = run(quick=args.quick)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

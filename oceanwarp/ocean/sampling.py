@@ -1,0 +1,420 @@
+"""Sampling an `OceanFrame` at world points: bilinear, periodic, displacement-inverted.
+
+Every cascade is a periodic patch, so a sample at world (x, z) wraps into the patch
+(the grid is N x N with texel [iz, ix] at x = ix L / N, z = iz L / N). All texel
+lookups use ``index & (N - 1)``: N must be a power of two, as the schema requires.
+
+The surface is the displaced grid P(x0, z0) = (x0 + Dx, h, z0 + Dz) summed over
+cascades (see `oceanwarp.ocean.frame`). The height *above a world point* (x, z) needs
+the grid point x0 whose displaced image lands on x: ``x0 <- x - D(x0)``, a fixed-point
+iteration that converges where the surface does not fold (|dD/dx| < 1).
+
+Device functions (`@wp.func`, callable from any kernel):
+
+- ``sample_cascade`` / ``sample_ocean``: bilinear vec8 of one / the first ``count``
+  cascades at a *grid* point (x0, z0).
+- ``invert_displacement``: the fixed-point iteration from a warm start.
+- ``surface_height`` / ``surface_normal`` / ``foam_at``: at a *world* point.
+- ``sample_normal``: the exact normal normalize(dP/dz x dP/dx) of a summed sample.
+- ``sample_pyramid``: a trilinear, footprint-filtered sample of the `FieldPyramid`
+  (prefiltered levels of all cascades, foam included) for the renderer's shading.
+
+Host wrappers (numpy in and out): `heights_at`, `surface_at`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from oceanwarp.ocean.frame import F_DX, F_DXX, F_DXZ, F_DZ, F_DZZ, F_H, F_HX, F_HZ, OceanFrame, vec8
+
+wp.set_module_options({"enable_backward": False})
+
+MAX_CASCADES = 4
+"""Cascades a `wp.vec4` of patch sizes can describe."""
+
+P_FOAM = F_DX
+"""Pyramid texels reuse the Dx slot for foam coverage (shading needs no displacement);
+the Dz slot is zero; every other slot is as in `OceanFrame.fields`."""
+
+
+# ----------------------------------------------------------------------------- bilinear
+
+
+@wp.func
+def sample_cascade(fields: wp.array3d(dtype=vec8), c: int, patch: float, x: float, z: float):
+    """Bilinear, periodically wrapped sample of cascade ``c`` at grid point (x, z) [m]."""
+    n = fields.shape[1]
+    scale = float(n) / patch
+    u = x * scale
+    v = z * scale
+    fu = wp.floor(u)
+    fv = wp.floor(v)
+    au = u - fu
+    av = v - fv
+    mask = n - 1
+    i0 = int(fu) & mask
+    j0 = int(fv) & mask
+    i1 = (i0 + 1) & mask
+    j1 = (j0 + 1) & mask
+    top = wp.lerp(fields[c, j0, i0], fields[c, j0, i1], au)
+    bottom = wp.lerp(fields[c, j1, i0], fields[c, j1, i1], au)
+    return wp.lerp(top, bottom, av)
+
+
+@wp.func
+def sample_ocean(fields: wp.array3d(dtype=vec8), patches: wp.vec4, count: int, x: float,
+                 z: float):
+    """Sum of the bilinear samples of the first ``count`` cascades at grid point (x, z)."""
+    s = sample_cascade(fields, 0, patches[0], x, z)
+    for c in range(1, count):
+        s = s + sample_cascade(fields, c, patches[c], x, z)
+    return s
+
+
+@wp.func
+def invert_displacement(
+    fields: wp.array3d(dtype=vec8),
+    patches: wp.vec4,
+    count: int,
+    x: float,
+    z: float,
+    x0: float,
+    z0: float,
+    iterations: int,
+):
+    """Fixed-point iteration x0 <- x - D(x0) from the guess (x0, z0).
+
+    Returns ``(sample, x0, z0)``: the summed sample at the final grid point and that
+    point; the displaced image of (x0, z0) is (x0 + sample[Dx], z0 + sample[Dz]).
+    ``iterations + 1`` samples are taken.
+    """
+    gx = x0
+    gz = z0
+    s = sample_ocean(fields, patches, count, gx, gz)
+    for _i in range(iterations):
+        gx = x - s[F_DX]
+        gz = z - s[F_DZ]
+        s = sample_ocean(fields, patches, count, gx, gz)
+    return s, gx, gz
+
+
+@wp.func
+def surface_height(fields: wp.array3d(dtype=vec8), patches: wp.vec4, count: int, x: float,
+                   z: float, iterations: int):
+    """Height [m] of the displaced surface above world point (x, z) (first ``count`` cascades)."""
+    s, _gx, _gz = invert_displacement(fields, patches, count, x, z, x, z, iterations)
+    return s[F_H]
+
+
+@wp.func
+def sample_normal(s: vec8):
+    """Unit normal normalize(dP/dz x dP/dx) of a (summed) sample, from its exact tangents."""
+    tx = wp.vec3(1.0 + s[F_DXX], s[F_HX], s[F_DXZ])
+    tz = wp.vec3(s[F_DXZ], s[F_HZ], 1.0 + s[F_DZZ])
+    n = wp.cross(tz, tx)
+    length = wp.length(n)
+    if length > 0.0:
+        return n / length
+    return wp.vec3(0.0, 1.0, 0.0)
+
+
+@wp.func
+def surface_normal(fields: wp.array3d(dtype=vec8), patches: wp.vec4, count: int, x: float,
+                   z: float, iterations: int):
+    """Unit normal of the displaced surface above world point (x, z)."""
+    s, _gx, _gz = invert_displacement(fields, patches, count, x, z, x, z, iterations)
+    return sample_normal(s)
+
+
+@wp.func
+def sample_foam(foam: wp.array3d(dtype=float), patches: wp.vec4, count: int, x0: float,
+                z0: float):
+    """Foam coverage in [0, 1] at grid point (x0, z0): 1 - prod_c (1 - foam_c)."""
+    n = foam.shape[1]
+    mask = n - 1
+    clear = wp.float32(1.0)
+    for c in range(count):
+        scale = float(n) / patches[c]
+        u = x0 * scale
+        v = z0 * scale
+        fu = wp.floor(u)
+        fv = wp.floor(v)
+        au = u - fu
+        av = v - fv
+        i0 = int(fu) & mask
+        j0 = int(fv) & mask
+        i1 = (i0 + 1) & mask
+        j1 = (j0 + 1) & mask
+        top = wp.lerp(foam[c, j0, i0], foam[c, j0, i1], au)
+        bottom = wp.lerp(foam[c, j1, i0], foam[c, j1, i1], au)
+        clear *= 1.0 - wp.clamp(wp.lerp(top, bottom, av), 0.0, 1.0)
+    return 1.0 - clear
+
+
+@wp.func
+def foam_at(fields: wp.array3d(dtype=vec8), foam: wp.array3d(dtype=float), patches: wp.vec4,
+            count: int, x: float, z: float, iterations: int):
+    """Foam coverage in [0, 1] of the surface above world point (x, z)."""
+    _s, gx, gz = invert_displacement(fields, patches, count, x, z, x, z, iterations)
+    return sample_foam(foam, patches, count, gx, gz)
+
+
+# ----------------------------------------------------------------------------- pyramid
+
+
+@wp.func
+def _sample_level(data: wp.array(dtype=vec8), base: int, n: int, patch: float, x: float,
+                  z: float):
+    scale = float(n) / patch
+    u = x * scale
+    v = z * scale
+    fu = wp.floor(u)
+    fv = wp.floor(v)
+    au = u - fu
+    av = v - fv
+    mask = n - 1
+    i0 = int(fu) & mask
+    j0 = int(fv) & mask
+    i1 = (i0 + 1) & mask
+    j1 = (j0 + 1) & mask
+    bu = 1.0 - au
+    bv = 1.0 - av
+    r0 = base + j0 * n
+    r1 = base + j1 * n
+    return (data[r0 + i0] * (bu * bv) + data[r0 + i1] * (au * bv) + data[r1 + i0] * (bu * av)
+            + data[r1 + i1] * (au * av))
+
+
+@wp.func
+def sample_pyramid(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32), n: int,
+                   levels: int, c: int, patch: float, x0: float, z0: float, lod: float):
+    """Trilinear sample of cascade ``c`` of a `FieldPyramid` at grid point (x0, z0).
+
+    ``lod`` is log2 of the filter footprint in texels of level 0 (<= 0: bilinear level 0).
+    Slot ``P_FOAM`` holds foam; see `FieldPyramid`.
+    """
+    l = wp.clamp(lod, 0.0, float(levels - 1))
+    l0 = int(wp.floor(l))
+    f = l - float(l0)
+    s = _sample_level(data, offsets[c * levels + l0], n >> l0, patch, x0, z0)
+    if f > 0.0:
+        s1 = _sample_level(data, offsets[c * levels + l0 + 1], n >> (l0 + 1), patch, x0, z0)
+        s = wp.lerp(s, s1, f)
+    return s
+
+
+@wp.kernel
+def _pyramid_base(fields: wp.array3d(dtype=vec8), foam: wp.array3d(dtype=float),
+                  data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32), levels: int):
+    c, j, i = wp.tid()
+    n = fields.shape[1]
+    s = fields[c, j, i]
+    s[P_FOAM] = foam[c, j, i]
+    s[F_DZ] = 0.0
+    data[offsets[c * levels] + j * n + i] = s
+
+
+@wp.kernel
+def _pyramid_reduce(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32), n: int,
+                    levels: int, level: int):
+    """Level ``level`` from ``level - 1`` with the separable [1 2 1] / 4 tent, wrapped.
+
+    Texel i of a level sits at the position of texel 2 i of the level below, so every
+    level keeps the corner-aligned texel positions x = i L / n_level.
+    """
+    c, j, i = wp.tid()
+    src_n = n >> (level - 1)
+    dst_n = n >> level
+    src = offsets[c * levels + level - 1]
+    mask = src_n - 1
+    acc = vec8()
+    for dj in range(-1, 2):
+        wj = 0.5 - 0.25 * float(wp.abs(dj))
+        row = ((2 * j + dj) & mask) * src_n
+        for di in range(-1, 2):
+            wi = 0.5 - 0.25 * float(wp.abs(di))
+            acc = acc + (wj * wi) * data[src + row + ((2 * i + di) & mask)]
+    data[offsets[c * levels + level] + j * dst_n + i] = acc
+
+
+class FieldPyramid:
+    """Prefiltered levels of every cascade of a frame, for footprint-filtered shading.
+
+    Level 0 is the frame itself (foam in slot ``P_FOAM``); level l has N / 2^l texels
+    per side, down to 1 x 1 (the mean). Allocated once for (cascades, N); call
+    `update` with each frame. Averaging the derivative slots is exact: the derivative of
+    the filtered surface is the filtered derivative, so normals from a filtered sample are
+    the normals of the filtered surface.
+    """
+
+    def __init__(self, cascades: int, n: int, device="cpu"):
+        if n < 1 or n & (n - 1):
+            raise ValueError(f"grid size must be a power of two, got {n}")
+        self.cascades = int(cascades)
+        self.n = int(n)
+        self.levels = int(round(math.log2(n))) + 1
+        self.device = wp.get_device(device)
+        offsets = []
+        total = 0
+        for _c in range(self.cascades):
+            for level in range(self.levels):
+                offsets.append(total)
+                total += (self.n >> level) ** 2
+        self.offsets = wp.array(np.asarray(offsets, dtype=np.int32), dtype=wp.int32,
+                                device=self.device)
+        self.data = wp.zeros(total, dtype=vec8, device=self.device)
+
+    def update(self, frame: OceanFrame) -> None:
+        """Rebuild every level from ``frame`` (same cascades and N as at construction)."""
+        c, n = frame.fields.shape[0], frame.fields.shape[1]
+        if (c, n) != (self.cascades, self.n):
+            raise ValueError(
+                f"frame has {c} cascades of {n}^2, pyramid was built for "
+                f"{self.cascades} of {self.n}^2"
+            )
+        wp.launch(_pyramid_base, dim=(c, n, n),
+                  inputs=[frame.fields, frame.foam, self.data, self.offsets, self.levels],
+                  device=self.device)
+        for level in range(1, self.levels):
+            m = self.n >> level
+            wp.launch(_pyramid_reduce, dim=(c, m, m),
+                      inputs=[self.data, self.offsets, self.n, self.levels, level],
+                      device=self.device)
+
+
+# ----------------------------------------------------------------------------- host
+
+
+def patch_vector(frame: OceanFrame) -> wp.vec4:
+    """The frame's patch sizes [m] as a `wp.vec4` (unused slots 1.0)."""
+    sizes = list(frame.patch_sizes)
+    if not 1 <= len(sizes) <= MAX_CASCADES:
+        raise ValueError(f"a frame has 1 to {MAX_CASCADES} cascades, got {len(sizes)}")
+    if len(sizes) != frame.fields.shape[0]:
+        raise ValueError(
+            f"frame has {frame.fields.shape[0]} cascades but {len(sizes)} patch sizes"
+        )
+    return wp.vec4(*(sizes + [1.0] * (MAX_CASCADES - len(sizes))))
+
+
+@wp.kernel
+def _surface_kernel(
+    fields: wp.array3d(dtype=vec8),
+    patches: wp.vec4,
+    count: int,
+    xs: wp.array(dtype=float),
+    zs: wp.array(dtype=float),
+    iterations: int,
+    heights: wp.array(dtype=float),
+    normals: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    s, _gx, _gz = invert_displacement(fields, patches, count, xs[i], zs[i], xs[i], zs[i],
+                                      iterations)
+    heights[i] = s[F_H]
+    normals[i] = sample_normal(s)
+
+
+def surface_at(frame: OceanFrame, xs, zs, iterations: int = 4, cascades: int | None = None,
+               device=None) -> tuple[np.ndarray, np.ndarray]:
+    """Heights [m] and unit normals of the surface above world points (xs, zs) [m].
+
+    ``xs``/``zs`` broadcast to one shape S; returns float32 arrays of shape S and S + (3,).
+    ``cascades`` limits the sum to the first cascades (default: all). ``device`` defaults
+    to the frame's.
+    """
+    xs = np.asarray(xs, dtype=np.float32)
+    zs = np.asarray(zs, dtype=np.float32)
+    shape = np.broadcast_shapes(xs.shape, zs.shape)
+    count = frame.fields.shape[0] if cascades is None else int(cascades)
+    if not 1 <= count <= frame.fields.shape[0]:
+        raise ValueError(f"cascades must be in [1, {frame.fields.shape[0]}], got {count}")
+    if iterations < 0:
+        raise ValueError(f"iterations must be >= 0, got {iterations}")
+    size = int(np.prod(shape))
+    if size == 0:
+        return np.zeros(shape, np.float32), np.zeros((*shape, 3), np.float32)
+    device = frame.device if device is None else wp.get_device(device)
+    fields = frame.fields if frame.fields.device == device else frame.fields.to(device)
+    x = wp.array(np.ascontiguousarray(np.broadcast_to(xs, shape)).reshape(-1), dtype=float,
+                 device=device)
+    z = wp.array(np.ascontiguousarray(np.broadcast_to(zs, shape)).reshape(-1), dtype=float,
+                 device=device)
+    heights = wp.empty(size, dtype=float, device=device)
+    normals = wp.empty(size, dtype=wp.vec3, device=device)
+    wp.launch(_surface_kernel, dim=size,
+              inputs=[fields, patch_vector(frame), count, x, z, int(iterations), heights,
+                      normals], device=device)
+    return heights.numpy().reshape(shape), normals.numpy().reshape(*shape, 3)
+
+
+def heights_at(frame: OceanFrame, xs, zs, iterations: int = 4, cascades: int | None = None,
+               device=None) -> np.ndarray:
+    """Heights [m] of the displaced surface above world points (xs, zs) [m] (numpy)."""
+    return surface_at(frame, xs, zs, iterations, cascades, device)[0]
+
+
+def analytic_frame(
+    waves,
+    patch_size: float = 64.0,
+    n: int = 128,
+    choppiness: float = 1.0,
+    cascades: int = 1,
+    cascade_ratio: float = 7.3,
+    time: float = 0.0,
+    foam_threshold: float | None = None,
+    device="cpu",
+) -> OceanFrame:
+    """An `OceanFrame` of exact periodic sinusoids, for tests, benchmarks and debugging.
+
+    ``waves`` is a list of (amplitude [m], mx, mz, phase [rad]) with integer mode numbers:
+    h = A cos(kx x + kz z + phase), k = 2 pi (mx, mz) / patch_size, so the patch tiles.
+    Displacement D = -choppiness A (k / |k|) sin(...) (crests sharpen) and every slot holds
+    its exact derivative, sampled on the grid of cascade 0. Further cascades (``cascades``
+    > 1) are zero-valued patches of side patch_size / cascade_ratio^c. ``foam_threshold``:
+    foam = clip((threshold - J) / threshold, 0, 1), else none.
+    """
+    idx = np.arange(n, dtype=np.float64) * patch_size / n
+    x, z = np.meshgrid(idx, idx, indexing="xy")  # [iz, ix]
+    f = np.zeros((cascades, n, n, 8), dtype=np.float64)
+    for amplitude, mx, mz, phase in waves:
+        kx = 2.0 * np.pi * mx / patch_size
+        kz = 2.0 * np.pi * mz / patch_size
+        k = math.hypot(kx, kz)
+        if k == 0.0:
+            raise ValueError("a wave needs a non-zero mode (mx, mz)")
+        theta = kx * x + kz * z + phase
+        c, s = np.cos(theta), np.sin(theta)
+        lam = choppiness * amplitude
+        f[0, ..., F_H] += amplitude * c
+        f[0, ..., F_DX] += -lam * kx / k * s
+        f[0, ..., F_DZ] += -lam * kz / k * s
+        f[0, ..., F_HX] += -amplitude * kx * s
+        f[0, ..., F_HZ] += -amplitude * kz * s
+        f[0, ..., F_DXX] += -lam * kx * kx / k * c
+        f[0, ..., F_DZZ] += -lam * kz * kz / k * c
+        f[0, ..., F_DXZ] += -lam * kx * kz / k * c
+    foam = np.zeros((cascades, n, n), dtype=np.float32)
+    if foam_threshold is not None:
+        jac = (1 + f[0, ..., F_DXX]) * (1 + f[0, ..., F_DZZ]) - f[0, ..., F_DXZ] ** 2
+        foam[0] = np.clip((foam_threshold - jac) / foam_threshold, 0.0, 1.0)
+    sizes = tuple(patch_size / cascade_ratio**c for c in range(cascades))
+    return OceanFrame(
+        time=time,
+        patch_sizes=sizes,
+        fields=wp.array(f.astype(np.float32), dtype=vec8, device=device),
+        foam=wp.array(foam, dtype=float, device=device),
+    )
+
+
+__all__ = [
+    "analytic_frame",
+    "F_DX", "F_DXX", "F_DXZ", "F_DZ", "F_DZZ", "F_H", "F_HX", "F_HZ", "MAX_CASCADES",
+    "P_FOAM", "FieldPyramid", "foam_at", "heights_at", "invert_displacement",
+    "patch_vector", "sample_cascade", "sample_foam", "sample_normal", "sample_ocean",
+    "sample_pyramid", "surface_at", "surface_height", "surface_normal",
+]

@@ -1,0 +1,766 @@
+"""The renderer: an `OceanFrame` and a time in, a linear scene-referred RGB image out.
+
+`Renderer(cfg, device, threads)` allocates everything once; `render(frame, t)` marches
+the primary rays (`raymarch`), shades them here and returns H x W x 3 float32 linear
+sRGB in the sky model's units (irradiance 1.0 = the extraterrestrial solar
+illuminance, see `sky`); `display(linear)` applies exposure, the tonemap and the sRGB
+encoding (`tonemap.display_encode`).
+
+Shading of a water hit (every coefficient from the config; v toward the eye, l toward
+the sun, n the shading normal):
+
+- Shading normal: the exact normal of the *filtered* surface, from a trilinear sample of
+  every cascade's `FieldPyramid` with a footprint of ``render.normal_filter`` pixel
+  footprints along the view on the sea, t x pixel angle / |d.y| (the long axis of the
+  footprint). Waves finer than the footprint are averaged away instead of shimmering.
+- Roughness: GGX alpha = ``water.roughness``^2, widened by the slope variance of the
+  waves the shading normal no longer holds -- those above k = min(pi / footprint, grid
+  Nyquist) -- from ``frame.unresolved_slope_variance`` (Bruneton et al. 2010). Far away
+  the sea becomes a stable glossy BRDF.
+- Interface: GGX + height-correlated Smith + exact dielectric Fresnel (``water.ior``);
+  no Lambert term.
+- Sun: the specular lobe times the sun's irradiance (``sky.sun_color``), its lobe widened
+  by the sun's finite disk (``sun.angular_diameter``: a disk of radius r moves the half
+  vector by up to r / 2, per-axis slope variance r^2 / 16).
+- Sky reflection: the Preetham sky in the mirror direction (mirrored back above the
+  horizon; through a hemi-octahedral table of the sky built once per renderer), weighted
+  by the exact Fresnel F at max(n.v, alpha): the facets seen at grazing view lean toward
+  the eye, so the mean incidence is no more grazing than the lobe allows. 1 - F of the
+  same factor enters the water.
+- Body (Atlas 2019): (1 - F) times
+  Ls = [k1 H max(0, l.-v)^4 (0.5 - 0.5 l.n)^3 + k2 max(0, v.n)^2] Css E_sun / (1 + Lambda(l))
+       + k3 Css (max(0, n.l) E_sun + E_sky),
+  k1..k3 = ``water.sss_crest``, ``sss_view``, ``sss_ambient``, Css = ``water.scatter_color``,
+  H = clamp(height ``water.sss_height_scale``, 0, 1), E_sky the sky's irradiance on a
+  horizontal surface (integrated once per renderer). Ls is the radiance an optically deep
+  body scatters back: the deep-water colour.
+- Refraction: where ``ocean.depth`` is finite, the view ray refracted by Snell's law
+  reaches the seabed after d metres; Beer-Lambert T = exp(-a d), a = ``water.absorption``
+  or pure water (Pope and Fry 1997, `optics.effective_absorption_rgb`), blends the
+  deep-water colour toward the seabed (albedo `SEABED_ALBEDO`, lit by the refracted sun
+  and the sky through the water column). Deep water (the default) is the deep colour.
+  A camera under water sees everything through exp(-a t) toward the deep colour.
+- Foam: coverage from ``frame.foam`` (filtered like the normal), a diffuse look with
+  albedo ``water.foam_color`` (`brdf.object_brdf`, roughness ``water.foam_roughness``,
+  under the sun and the sky), mixed over the water by coverage.
+- Shadows: with ``water.shadows``, a shadow ray toward the sun against the scene objects
+  (penumbra of the sun disk).
+- Aerial perspective: exp(-``sky.fog_density`` t) toward the horizon colour of the sky
+  in the view direction.
+
+Sky pixels show the Preetham sky and the sun disk. Objects are shaded with
+`brdf.object_brdf` under the sun (with shadows between objects) plus sky and sea ambient.
+A camera under the water sees the surface from below (Snell's window, total internal
+reflection), the deep-water colour below, and Beer-Lambert extinction along the view ray.
+
+Threads: on the CPU, ``threads`` Python threads each march and shade every T-th row
+(interleaved rows balance the costly rows near the horizon; a CPU launch is one serial
+loop and releases the GIL). Every pixel is computed by the same code whatever the split,
+so the image is bit-identical for any thread count. Display: `display` adds
+`DAYLIGHT_EXPOSURE_EV` (a sunny-16 camera) to ``render.exposure``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import functools
+import math
+import os
+
+import numpy as np
+import warp as wp
+
+from oceanwarp.ocean.frame import OceanFrame, vec8
+from oceanwarp.ocean.sampling import (
+    P_FOAM,
+    FieldPyramid,
+    heights_at,
+    patch_vector,
+    sample_normal,
+)
+from oceanwarp.render import brdf, camera, raymarch, scene, sky, tonemap
+from oceanwarp.schema import Config
+
+CPU_FLAGS = "-march=native -ffp-contract=fast"
+"""CPU compiler flags of the shading kernels: Warp's default plus fused multiply-adds."""
+wp.set_module_options({"enable_backward": False, "cpu_compiler_flags": CPU_FLAGS})
+
+DAYLIGHT_EXPOSURE_EV = math.log2(sky.SOLAR_ILLUMINANCE_LUX / (1.2 * 2.0**15))
+"""Exposure [EV] that `display` adds to ``render.exposure``: a sunny-16 daylight camera
+(EV100 = 15, saturation luminance 1.2 x 2^15 cd/m^2) maps that luminance to 1.0 before
+the tonemap. The linear images stay in the sky model's units (1.0 = E0 per sr)."""
+VARIANCE_TABLE = 64
+"""Entries of the unresolved slope variance table, uniform in log2 k."""
+SKY_IRRADIANCE_SAMPLES = 32
+"""Zenith x azimuth samples (squared) of the sky irradiance integral."""
+SKY_TABLE = 128
+"""Texels per side of the hemi-octahedral sky radiance table."""
+SEABED_ALBEDO = (0.35, 0.32, 0.25)
+"""Albedo of the seabed where ``ocean.depth`` is finite (wet sand) [1]: the config has no
+field for it yet."""
+FOAM_MIN = wp.constant(1.0e-3)
+"""Foam coverage below which the foam layer is skipped [1]."""
+FOG_MIN = wp.constant(1.0e-3)
+"""Fog optical depth below which aerial perspective is skipped [1]."""
+FACING_MIN = wp.constant(0.02)
+"""Smallest n.v of a shading normal: a filtered normal facing away is bent toward v."""
+GRAZING_MIN = wp.constant(0.02)
+"""Floor on |d.y| in the footprint's elongation on the sea [1]."""
+
+
+@wp.struct
+class ShadeParams:
+    """Everything the shading kernel reads besides the sky, camera and arrays."""
+
+    sun_dir: wp.vec3
+    sun_irradiance: wp.vec3
+    """Normal irradiance of the sun at sea level [E0]."""
+    sun_sigma2: float
+    """Per-axis slope variance added to the sun's lobe for its disk [1]."""
+    tan_sun_radius: float
+    cos_sun_radius: float
+    sky_irradiance: wp.vec3
+    """Irradiance of the sky on a horizontal surface [E0]."""
+    ior: float
+    sun_fresnel: float
+    """Fresnel reflectance of the flat sea for the sun [1]."""
+    seabed_albedo: wp.vec3
+    fresnel_albedo: float
+    """Cosine-weighted hemispherical mean of the water's Fresnel reflectance [1]."""
+    alpha: float
+    """GGX alpha of the resolved water surface [1]."""
+    absorption: wp.vec3
+    """[1/m]"""
+    scatter: wp.vec3
+    k_crest: float
+    k_view: float
+    k_ambient: float
+    height_scale: float
+    foam_color: wp.vec3
+    foam_roughness: float
+    shadows: int
+    fog_density: float
+    """[1/m]"""
+    depth: float
+    """Water depth [m]; < 0 for infinitely deep."""
+    normal_filter: float
+    side: float
+    """+1 camera above the water, -1 below."""
+    cascades: int
+    patches: wp.vec4
+    log2_patches: wp.vec4
+    """log2 of each cascade's patch size [log2 m]."""
+    grid_n: int
+    levels: int
+    k_grid: float
+    """Largest wavenumber the cascades hold [rad/m]."""
+    var_log2k0: float
+    var_inv_dlog2k: float
+    var_count: int
+    max_distance: float
+
+
+# ----------------------------------------------------------------------------- device
+
+
+@wp.func
+def sky_table_direction(u: float, v: float):
+    """Unit direction of hemi-octahedral table coordinates (u, v) in [-1, 1]^2 (y >= 0)."""
+    px = 0.5 * (u + v)
+    pz = 0.5 * (u - v)
+    py = 1.0 - wp.abs(px) - wp.abs(pz)
+    return wp.normalize(wp.vec3(px, wp.max(py, 0.0), pz))
+
+
+@wp.func
+def sky_lookup(table: wp.array2d(dtype=wp.vec3), d: wp.vec3):
+    """Bilinear Preetham radiance toward ``d`` (mirrored above the horizon) from the table.
+
+    The hemi-octahedral map needs no trigonometry: p = (d.x, d.z) / |d|_1 lies in the
+    diamond |p.x| + |p.z| <= 1, which (u, v) = (p.x + p.z, p.x - p.z) turns into the
+    square; its edges are the horizon.
+    """
+    m = table.shape[0]
+    s = wp.abs(d[0]) + wp.abs(d[1]) + wp.abs(d[2])
+    px = d[0] / s
+    pz = d[2] / s
+    scale = 0.5 * float(m - 1)
+    x = wp.clamp((px + pz + 1.0) * scale, 0.0, float(m - 1))
+    y = wp.clamp((px - pz + 1.0) * scale, 0.0, float(m - 1))
+    i0 = wp.min(int(x), m - 2)
+    j0 = wp.min(int(y), m - 2)
+    fx = x - float(i0)
+    fy = y - float(j0)
+    top = wp.lerp(table[j0, i0], table[j0, i0 + 1], fx)
+    bottom = wp.lerp(table[j0 + 1, i0], table[j0 + 1, i0 + 1], fx)
+    return wp.lerp(top, bottom, fy)
+
+
+@wp.kernel
+def _sky_table_kernel(params: sky.SkyParams, table: wp.array2d(dtype=wp.vec3)):
+    j, i = wp.tid()
+    m = table.shape[0]
+    u = 2.0 * float(i) / float(m - 1) - 1.0
+    v = 2.0 * float(j) / float(m - 1) - 1.0
+    table[j, i] = sky.preetham_sky(sky_table_direction(u, v), params.sun_dir, params)
+
+
+@wp.func
+def sky_view(table: wp.array2d(dtype=wp.vec3), sp_sky: sky.SkyParams, cos_sun: float,
+             d: wp.vec3):
+    """What a primary ray that leaves the scene sees: the sky and the sun disk."""
+    if d[1] < 0.0:
+        return sky.sky_radiance(d, sp_sky)
+    color = sky_lookup(table, d)
+    if wp.dot(d, sp_sky.sun_dir) > cos_sun:
+        color = color + sky.sun_radiance(d, sp_sky.sun_dir, sp_sky.sun_angular_radius,
+                                         sp_sky.sun_disk_color, sp_sky.sun_limb_darkening)
+    return color
+
+
+@wp.func
+def _variance_above(table: wp.array(dtype=float), sh: ShadeParams, k: float):
+    """Slope variance (total, both axes) of the waves above wavenumber k [1]."""
+    if sh.var_count == 0:
+        return 0.0
+    x = (wp.log2(wp.max(k, 1.0e-12)) - sh.var_log2k0) * sh.var_inv_dlog2k
+    x = wp.clamp(x, 0.0, float(sh.var_count - 1))
+    i = wp.min(int(x), sh.var_count - 2)
+    if sh.var_count == 1:
+        return table[0]
+    f = x - float(i)
+    return wp.lerp(table[i], table[i + 1], f)
+
+
+@wp.func
+def _filtered_surface(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32),
+                      sh: ShadeParams, x0: float, z0: float, footprint: float):
+    """Summed trilinear sample of every cascade at grid point (x0, z0), and the foam.
+
+    `sampling.sample_pyramid`, inlined: one log2 for all cascades (their levels differ by
+    log2 of the patch ratios) and a single level where the footprint is below a texel.
+    """
+    s = vec8()
+    clear = wp.float32(1.0)
+    lod0 = wp.log2(wp.max(footprint * float(sh.grid_n), 1.0e-12))
+    top_level = float(sh.levels - 1)
+    for c in range(sh.cascades):
+        lod = wp.clamp(lod0 - sh.log2_patches[c], 0.0, top_level)
+        l0 = int(lod)
+        frac = lod - float(l0)
+        sc = vec8()
+        for step in range(2):
+            w = wp.where(step == 0, 1.0 - frac, frac)
+            if step == 0 or frac > 0.0:
+                lv = l0 + step
+                n = sh.grid_n >> lv
+                base = offsets[c * sh.levels + lv]
+                scale = float(n) / sh.patches[c]
+                u = x0 * scale
+                v = z0 * scale
+                fu = wp.floor(u)
+                fv = wp.floor(v)
+                au = u - fu
+                av = v - fv
+                mask = n - 1
+                i0 = int(fu) & mask
+                j0 = int(fv) & mask
+                i1 = (i0 + 1) & mask
+                j1 = (j0 + 1) & mask
+                bu = 1.0 - au
+                bv = 1.0 - av
+                r0 = base + j0 * n
+                r1 = base + j1 * n
+                sc = sc + (data[r0 + i0] * (bu * bv) + data[r0 + i1] * (au * bv)
+                           + data[r1 + i0] * (bu * av) + data[r1 + i1] * (au * av)) * w
+        clear *= 1.0 - wp.clamp(sc[P_FOAM], 0.0, 1.0)
+        s = s + sc
+    return s, 1.0 - clear
+
+
+@wp.func
+def _sky_up(d: wp.vec3):
+    """``d`` mirrored above the horizon (a reflection that points down sees the sky)."""
+    return wp.vec3(d[0], wp.abs(d[1]), d[2])
+
+
+@wp.func
+def _deep_color(sh: ShadeParams, sun_cos: float):
+    """Radiance an optically deep body scatters up toward the zenith (the deep colour)."""
+    e = sh.sun_irradiance
+    return wp.cw_mul(sh.scatter, sh.k_view * e + sh.k_ambient * (wp.max(sun_cos, 0.0) * e
+                                                                   + sh.sky_irradiance))
+
+
+@wp.func
+def _face(n: wp.vec3, v: wp.vec3):
+    """Bend a shading normal that faces away from ``v`` until n.v = FACING_MIN."""
+    c = wp.dot(n, v)
+    if c < FACING_MIN:
+        return wp.normalize(n + (FACING_MIN - c) * v)
+    return n
+
+
+@wp.func
+def _fog(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), color: wp.vec3, d: wp.vec3,
+         t: float):
+    """Aerial perspective toward the sky's horizon colour in the view direction."""
+    tau = sh.fog_density * t
+    if tau < FOG_MIN:  # also fog_density = 0
+        return color
+    tr = wp.exp(-tau)
+    haze = sky_lookup(sky_table, wp.vec3(d[0], wp.max(d[1], 0.0), d[2]))
+    return color * tr + haze * (1.0 - tr)
+
+
+@wp.func
+def _transmittance(absorption: wp.vec3, path: float):
+    """Beer-Lambert exp(-a d) per channel."""
+    return wp.vec3(wp.exp(-absorption[0] * path), wp.exp(-absorption[1] * path),
+                   wp.exp(-absorption[2] * path))
+
+
+@wp.func
+def _seabed(sh: ShadeParams, depth: float):
+    """Radiance of a Lambertian seabed ``depth`` metres down, lit through the water column
+    by the refracted sun and by the sky (entering at ~45 degrees)."""
+    # The refracted sun's cosine under water; the flux through a horizontal interface
+    # reaches the horizontal bed unchanged, less reflection and absorption.
+    mu = wp.sqrt(wp.max(1.0 - (1.0 - sh.sun_dir[1] * sh.sun_dir[1]) / (sh.ior * sh.ior), 0.0))
+    sun = wp.cw_mul(sh.sun_irradiance, _transmittance(sh.absorption, depth / wp.max(mu, 0.05)))
+    sun = sun * (wp.max(sh.sun_dir[1], 0.0) * (1.0 - sh.sun_fresnel))
+    sky_in = wp.cw_mul(sh.sky_irradiance, _transmittance(sh.absorption, depth * 1.4142))
+    return wp.cw_mul(sh.seabed_albedo, sun + sky_in * (1.0 - sh.fresnel_albedo)) * (1.0 / wp.pi)
+
+
+@wp.func
+def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.array(dtype=vec8),
+                offsets: wp.array(dtype=wp.int32), table: wp.array(dtype=float),
+                objects: wp.array(dtype=scene.ObjectParams), object_count: int,
+                p: wp.vec3, x0: float, z0: float, d: wp.vec3, t: float, pixel_angle: float):
+    """Radiance toward the eye of the water surface at ``p`` seen from above."""
+    v = -d
+    footprint = sh.normal_filter * t * pixel_angle / wp.max(wp.abs(d[1]), GRAZING_MIN)
+    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
+    n = _face(sample_normal(s), v)
+
+    k_cut = sh.k_grid
+    if footprint > 0.0:
+        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
+    sigma2 = 0.5 * _variance_above(table, sh, k_cut)
+    alpha = brdf.roughness_with_slope_variance(sh.alpha, sigma2)
+
+    l = sh.sun_dir
+    e_sun = sh.sun_irradiance
+    nl = wp.dot(n, l)
+    nv = wp.dot(n, v)
+    vis = wp.float32(1.0)
+    if sh.shadows != 0 and object_count > 0:
+        vis = scene.sun_visibility(objects, object_count, p, l, sh.tan_sun_radius, -1)
+    e = e_sun * vis
+
+    # Interface: sun specular (lobe widened by the sun disk) and the sky's reflection.
+    alpha_sun = brdf.roughness_with_slope_variance(alpha, sh.sun_sigma2)
+    spec = brdf.dielectric_specular(n, v, l, alpha_sun, sh.ior) * wp.max(nl, 0.0) * e
+    r = brdf.reflect(v, n)
+    env = sky_lookup(sky_table, _sky_up(r))
+    # The sky through a rough lobe: the facets seen at grazing view lean toward the eye,
+    # so the mean incidence is no more grazing than the lobe's slope allows. The same
+    # Fresnel factor splits what is reflected from what enters the water.
+    fresnel = brdf.fresnel_dielectric(wp.max(nv, alpha), sh.ior)
+
+    # Body: the Atlas subsurface approximation (the deep-water colour).
+    height = wp.clamp(p[1] * sh.height_scale, 0.0, 1.0)
+    toward_sun = wp.max(wp.dot(l, d), 0.0)
+    back = 0.5 - 0.5 * nl
+    ts2 = toward_sun * toward_sun
+    lobe = sh.k_crest * height * ts2 * ts2 * back * back * back + sh.k_view * nv * nv
+    body = wp.cw_mul(sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
+                     + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
+    if sh.depth > 0.0:
+        # Finite depth: the refracted view ray reaches the seabed after `path`; Beer-Lambert
+        # blends the deep colour toward the sunlit and skylit bed behind it.
+        wt, ok = brdf.refract(v, n, sh.ior)
+        if ok and wt[1] < 0.0:
+            depth = wp.max(p[1] + sh.depth, 0.0)
+            path = depth / wp.max(-wt[1], 1.0e-3)
+            bed = _seabed(sh, depth)
+            tr = _transmittance(sh.absorption, path)
+            body = wp.cw_mul(body, wp.vec3(1.0) - tr) + wp.cw_mul(bed, tr)
+
+    water = spec + env * fresnel + body * (1.0 - fresnel)
+
+    # Foam: a diffuse layer over the water.
+    if foam > FOAM_MIN:
+        foam_lit = brdf.object_brdf(n, v, l, sh.foam_color, sh.foam_roughness, 0.0)
+        foam_lit = wp.cw_mul(foam_lit, e) + wp.cw_mul(sh.foam_color, sh.sky_irradiance) * (
+            1.0 / wp.pi)
+        water = water + (foam_lit - water) * foam
+    return water
+
+
+@wp.func
+def shade_water_below(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
+                      sp_sky: sky.SkyParams, data: wp.array(dtype=vec8),
+                      offsets: wp.array(dtype=wp.int32), x0: float, z0: float, d: wp.vec3,
+                      t: float, pixel_angle: float):
+    """Radiance of the surface seen from below (camera under water), before extinction."""
+    v = -d
+    footprint = sh.normal_filter * t * pixel_angle / wp.sqrt(wp.max(wp.abs(d[1]), GRAZING_MIN))
+    s, _foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
+    n = -sample_normal(s)  # toward the eye, down into the water
+    n = _face(n, v)
+    deep = _deep_color(sh, sh.sun_dir[1])
+    fresnel = brdf.fresnel_dielectric(-wp.dot(n, v), sh.ior)  # from the inside
+    color = deep * fresnel
+    wt, ok = brdf.refract(v, -n, sh.ior)
+    if ok and wt[1] > 0.0:
+        color = color + sky_view(sky_table, sp_sky, sh.cos_sun_radius, wt) * (1.0 - fresnel)
+    return color
+
+
+@wp.func
+def shade_object(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
+                 objects: wp.array(dtype=scene.ObjectParams), object_count: int, oid: int,
+                 p: wp.vec3, d: wp.vec3):
+    """Radiance of a scene object's surface at ``p``."""
+    obj = objects[oid]
+    n = scene.object_normal(obj, p)
+    v = -d
+    l = sh.sun_dir
+    vis = scene.sun_visibility(objects, object_count, p + n * 1.0e-3, l, sh.tan_sun_radius,
+                               oid)
+    direct = wp.cw_mul(brdf.object_brdf(n, v, l, obj.albedo, obj.roughness, obj.metallic),
+                       sh.sun_irradiance) * vis
+    # Ambient: the sky above, the sea below (the deep colour plus the sky it reflects,
+    # with water's hemispherical Fresnel albedo), blended by the normal's elevation.
+    deep = _deep_color(sh, sh.sun_dir[1])
+    sky_mean = sh.sky_irradiance * (1.0 / wp.pi)
+    sea = deep * (1.0 - sh.fresnel_albedo) + sky_mean * sh.fresnel_albedo
+    up = 0.5 + 0.5 * n[1]
+    ambient_in = sky_mean * up + sea * (1.0 - up)
+    diffuse = wp.cw_mul(obj.albedo, ambient_in) * (1.0 - obj.metallic)
+    f0 = wp.lerp(wp.vec3(brdf.DEFAULT_DIELECTRIC_F0), obj.albedo, obj.metallic)
+    r = brdf.reflect(v, n)
+    env = deep
+    if r[1] > 0.0:
+        env = sky_lookup(sky_table, r)
+    spec = wp.cw_mul(brdf.fresnel_schlick(wp.max(wp.dot(n, v), 0.0), f0), env) * (
+        1.0 - obj.roughness)
+    return direct + diffuse + spec
+
+
+@wp.kernel
+def shade_kernel(
+    cam: camera.CameraParams,
+    sp: camera.SampleParams,
+    sh: ShadeParams,
+    sp_sky: sky.SkyParams,
+    sky_table: wp.array2d(dtype=wp.vec3),
+    data: wp.array(dtype=vec8),
+    offsets: wp.array(dtype=wp.int32),
+    table: wp.array(dtype=float),
+    objects: wp.array(dtype=scene.ObjectParams),
+    object_count: int,
+    hits: wp.array2d(dtype=wp.vec4),
+    object_hits: wp.array2d(dtype=wp.vec2),
+    row0: int,
+    row_step: int,
+    sample: int,
+    accum: wp.array2d(dtype=wp.vec4),
+    out: wp.array2d(dtype=wp.vec3),
+):
+    """Shade one sample of every pixel of rows row0 + i row_step and accumulate it.
+
+    ``accum[row, col]`` holds (sum w L, sum w); the last sample writes the weighted mean
+    into ``out``.
+    """
+    i, col = wp.tid()
+    row = row0 + i * row_step
+    px, py, w = camera.pixel_sample(sp, col, row, sample)
+    d = camera.primary_ray(cam, px, py)
+    o = cam.origin
+    hit = hits[row, col]
+    oh = object_hits[row, col]
+    t = hit[0]
+    status = int(hit[3])
+    color = wp.vec3(0.0)
+    oid = int(oh[1])
+    solid = True
+    if oid >= 0 and (status == raymarch.HIT_NONE or oh[0] < t):
+        t = oh[0]
+        color = shade_object(sh, sky_table, objects, object_count, oid, o + t * d, d)
+    elif status == raymarch.HIT_NONE:
+        solid = False
+        if sh.side > 0.0:
+            color = sky_view(sky_table, sp_sky, sh.cos_sun_radius, d)
+        else:
+            color = _deep_color(sh, sh.sun_dir[1])
+    elif sh.side > 0.0:
+        color = shade_water(sh, sky_table, data, offsets, table, objects, object_count,
+                            o + t * d, hit[1], hit[2], d, t, cam.pixel_angle)
+    else:
+        color = shade_water_below(sh, sky_table, sp_sky, data, offsets, hit[1], hit[2], d, t,
+                                  cam.pixel_angle)
+    if solid:
+        if sh.side > 0.0:
+            color = _fog(sh, sky_table, color, d, t)
+        else:
+            # Under water: Beer-Lambert along the view ray toward the deep-water colour.
+            tr = _transmittance(sh.absorption, t)
+            color = wp.cw_mul(color, tr) + wp.cw_mul(_deep_color(sh, sh.sun_dir[1]),
+                                                     wp.vec3(1.0) - tr)
+
+    acc = wp.vec4(color[0] * w, color[1] * w, color[2] * w, w)
+    if sample > 0:
+        acc = acc + accum[row, col]
+    accum[row, col] = acc
+    if sample == sp.samples - 1:
+        inv = 1.0 / wp.max(acc[3], 1.0e-30)
+        out[row, col] = wp.vec3(acc[0] * inv, acc[1] * inv, acc[2] * inv)
+
+
+# ----------------------------------------------------------------------------- host
+
+
+@functools.cache
+def _executor(workers: int) -> concurrent.futures.ThreadPoolExecutor:
+    return concurrent.futures.ThreadPoolExecutor(max_workers=workers,
+                                                 thread_name_prefix="render")
+
+
+def _variance_table(pairs, count: int = VARIANCE_TABLE):
+    """Resample (k, sigma^2 above k) pairs onto a uniform log2 k grid: (table, k0, dlog2k)."""
+    if not pairs:
+        return np.zeros(1, np.float32), 0.0, 1.0, 0
+    k = np.array([p[0] for p in pairs], dtype=np.float64)
+    v = np.array([p[1] for p in pairs], dtype=np.float64)
+    keep = k > 0
+    k, v = k[keep], v[keep]
+    if k.size == 0:
+        return np.zeros(1, np.float32), 0.0, 1.0, 0
+    if k.size == 1:
+        return np.array([v[0]], np.float32), float(np.log2(k[0])), 1.0, 1
+    lk = np.log2(k)
+    grid = np.linspace(lk[0], lk[-1], count)
+    table = np.interp(grid, lk, v).astype(np.float32)
+    return table, float(lk[0]), float(grid[1] - grid[0]), count
+
+
+@functools.lru_cache(maxsize=16)
+def _fresnel_albedo(ior: float, samples: int = 1024) -> float:
+    """2 int_0^1 F(mu) mu dmu of the exact dielectric Fresnel (0.066 for water)."""
+    mu = (np.arange(samples) + 0.5) / samples
+    f = brdf.fresnel_dielectric_np(mu, np.full_like(mu, ior))
+    return float(2.0 * np.sum(f * mu) / samples)
+
+
+def _sky_irradiance(params: sky.SkyParams, device) -> np.ndarray:
+    """Irradiance of the Preetham sky (no sun disk) on a horizontal surface [E0]."""
+    m = SKY_IRRADIANCE_SAMPLES
+    # Midpoint rule in (mu = cos zenith, azimuth): E = int L mu dmu dphi.
+    mu = (np.arange(m) + 0.5) / m
+    phi = (np.arange(m) + 0.5) / m * 2.0 * math.pi
+    mu_g, phi_g = np.meshgrid(mu, phi, indexing="ij")
+    s = np.sqrt(1.0 - mu_g**2)
+    dirs = np.stack([s * np.cos(phi_g), mu_g, s * np.sin(phi_g)], axis=-1).reshape(-1, 3)
+    radiance = sky.preetham_sky_np(dirs, params, device=device).reshape(m, m, 3)
+    weight = mu_g[..., None] * (1.0 / m) * (2.0 * math.pi / m)
+    return (radiance * weight).sum(axis=(0, 1))
+
+
+class Renderer:
+    """Renders `OceanFrame`s of one config into linear RGB images.
+
+    Args:
+        cfg: the configuration (camera, sun, sky, water, scene, render).
+        device: Warp device, e.g. "cpu" or "cuda:0".
+        threads: Python threads marching and shading row bands on the CPU; None means
+            ``os.cpu_count()``. Ignored on CUDA. The image does not depend on it.
+    """
+
+    def __init__(self, cfg: Config, device: str = "cpu", threads: int | None = None):
+        from oceanwarp.warp_runtime import init
+
+        init()
+        self.cfg = cfg
+        self.device = wp.get_device(device)
+        r = cfg.render
+        self.width, self.height = int(r.width), int(r.height)
+        if threads is None:
+            threads = os.cpu_count() or 1
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be a positive integer or None, got {threads!r}")
+        self.threads = 1 if self.device.is_cuda else min(int(threads), self.height)
+        # Thread i takes rows i, i + T, i + 2 T, ...: interleaved rows balance the work
+        # (the rows near the horizon cost several times the others).
+        step = self.threads
+        self._bands = [(i, (self.height - i + step - 1) // step, step)
+                       for i in range(self.threads)]
+        self.lanes = raymarch.lanes_for(self.device)
+
+        shape = (self.height, self.width)
+        self._hits = wp.empty(shape, dtype=wp.vec4, device=self.device)
+        self._object_hits = wp.empty(shape, dtype=wp.vec2, device=self.device)
+        self._steps = wp.empty(shape, dtype=wp.int32, device=self.device)
+        self._accum = wp.empty(shape, dtype=wp.vec4, device=self.device)
+        self._out = wp.empty(shape, dtype=wp.vec3, device=self.device)
+
+        self.sample_params = camera.sample_params(r)
+        self.objects = scene.SceneObjects(cfg.scene.objects, device=self.device)
+        self.sky = sky.SkyModel.from_params(
+            cfg.sky.turbidity, cfg.sun.elevation, cfg.sun.azimuth,
+            sun_angular_radius_deg=0.5 * cfg.sun.angular_diameter,
+            sun_temperature_k=cfg.sun.temperature, sun_intensity=cfg.sun.intensity,
+            sky_intensity=cfg.sky.intensity,
+        )
+        self.sky_irradiance = _sky_irradiance(self.sky, self.device)
+        self.sky_table = wp.empty((SKY_TABLE, SKY_TABLE), dtype=wp.vec3, device=self.device)
+        wp.launch(_sky_table_kernel, dim=(SKY_TABLE, SKY_TABLE),
+                  inputs=[self.sky, self.sky_table], device=self.device)
+        self._pyramid: FieldPyramid | None = None
+        self._variance_key = None
+        self._variance = None
+        self._loaded: set = set()
+
+    # -- per frame -----------------------------------------------------------------
+
+    def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
+        cfg = self.cfg
+        w = cfg.water
+        sh = ShadeParams()
+        sh.sun_dir = self.sky.sun_dir
+        sh.sun_irradiance = self.sky.sun_color
+        r_sun = math.radians(0.5 * cfg.sun.angular_diameter)
+        sh.sun_sigma2 = math.tan(r_sun) ** 2 / 16.0
+        sh.tan_sun_radius = math.tan(r_sun)
+        sh.cos_sun_radius = math.cos(r_sun)
+        sh.sky_irradiance = wp.vec3(*self.sky_irradiance.astype(np.float32))
+        sh.ior = float(w.ior)
+        sh.fresnel_albedo = _fresnel_albedo(float(w.ior))
+        sun_mu = max(math.sin(math.radians(cfg.sun.elevation)), 0.0)
+        sh.sun_fresnel = float(brdf.fresnel_dielectric_np(np.array([sun_mu]),
+                                                          np.array([float(w.ior)]))[0])
+        sh.seabed_albedo = wp.vec3(*SEABED_ALBEDO)
+        sh.alpha = float(w.roughness) ** 2
+        if w.absorption is not None:
+            absorption = np.asarray(w.absorption, dtype=np.float64)
+        else:
+            from oceanwarp.render import optics
+
+            absorption = optics.effective_absorption_rgb()
+        sh.absorption = wp.vec3(*absorption.astype(np.float32))
+        sh.scatter = wp.vec3(*w.scatter_color)
+        sh.k_crest = float(w.sss_crest)
+        sh.k_view = float(w.sss_view)
+        sh.k_ambient = float(w.sss_ambient)
+        sh.height_scale = float(w.sss_height_scale)
+        sh.foam_color = wp.vec3(*w.foam_color)
+        sh.foam_roughness = float(w.foam_roughness)
+        sh.shadows = int(bool(w.shadows))
+        sh.fog_density = float(cfg.sky.fog_density)
+        depth = cfg.ocean.depth
+        sh.depth = float(depth) if math.isfinite(depth) else -1.0
+        sh.normal_filter = float(cfg.render.normal_filter)
+        sh.side = float(side)
+        c, n = frame.fields.shape[0], frame.fields.shape[1]
+        sh.cascades = int(c)
+        sh.patches = patch_vector(frame)
+        sh.log2_patches = wp.vec4(*[math.log2(x) for x in sh.patches])
+        sh.grid_n = int(n)
+        sh.levels = self._pyramid.levels
+        sh.k_grid = math.pi * n / min(frame.patch_sizes)
+        _table, k0, dlk, count = table_info
+        sh.var_log2k0 = k0
+        sh.var_inv_dlog2k = 1.0 / dlk
+        sh.var_count = count
+        sh.max_distance = float(cfg.render.max_distance)
+        return sh
+
+    def _prepare(self, frame: OceanFrame, t: float):
+        if frame.fields.device != self.device:
+            raise ValueError(f"frame lives on {frame.fields.device}, renderer on {self.device}")
+        c, n = frame.fields.shape[0], frame.fields.shape[1]
+        if self._pyramid is None or (self._pyramid.cascades, self._pyramid.n) != (c, n):
+            self._pyramid = FieldPyramid(c, n, self.device)
+        self._pyramid.update(frame)
+        key = tuple(frame.unresolved_slope_variance)
+        if key != self._variance_key:
+            table, k0, dlk, count = _variance_table(key)
+            self._variance = (wp.array(table, dtype=float, device=self.device), k0, dlk, count)
+            self._variance_key = key
+        self.objects.update(frame)
+
+        cam = camera.camera_params(self.cfg.camera, self.width, self.height, t)
+        r = self.cfg.render
+        march_count = min(int(r.march_cascades), c)
+        origin = np.array([cam.origin[0], cam.origin[1], cam.origin[2]], dtype=np.float64)
+        h_eye = float(heights_at(frame, origin[0:1], origin[2:3],
+                                 iterations=max(int(r.displacement_iterations), 1),
+                                 cascades=march_count)[0])
+        side = 1.0 if origin[1] >= h_eye else -1.0
+        bounds = raymarch.surface_bounds(frame, self._pyramid)
+        mp = raymarch.march_params(frame, r, bounds, side, cam.pixel_angle)
+        sh = self._shade_params(frame, side, self._variance)
+        return cam, mp, sh
+
+    def _band(self, cam, mp, sh, fields, row0: int, rows: int, row_step: int) -> None:
+        dev = self.device
+        objs = self.objects
+        for s in range(self.sample_params.samples):
+            raymarch.launch_march(cam, self.sample_params, mp, fields, objs.array, objs.count,
+                                  self._hits, self._object_hits, self._steps, row0, rows, s,
+                                  device=dev, lanes=self.lanes, row_step=row_step)
+            wp.launch(shade_kernel, dim=(rows, self.width),
+                      inputs=[cam, self.sample_params, sh, self.sky, self.sky_table,
+                              self._pyramid.data,
+                              self._pyramid.offsets, self._variance[0], objs.array,
+                              objs.count, self._hits, self._object_hits, row0, row_step, s,
+                              self._accum, self._out], device=dev)
+
+    def _load_kernels(self, cascades: int) -> None:
+        """Compile/load the march and shading modules once, before any thread launches
+        them (first launches racing from several threads would each compile)."""
+        key = (self.lanes, cascades)
+        if key not in self._loaded:
+            for kernel in (raymarch.march_kernel(self.lanes, cascades), shade_kernel):
+                wp.load_module(kernel.module, device=self.device)
+            self._loaded.add(key)
+
+    def render(self, frame: OceanFrame, t: float) -> np.ndarray:
+        """Linear scene-referred RGB (H x W x 3 float32) of ``frame`` at time ``t`` [s]."""
+        cam, mp, sh = self._prepare(frame, t)
+        self._load_kernels(int(mp.cascades))
+        if len(self._bands) == 1:
+            self._band(cam, mp, sh, frame.fields, *self._bands[0])
+        else:
+            pool = _executor(len(self._bands))
+            futures = [pool.submit(self._band, cam, mp, sh, frame.fields, *band)
+                       for band in self._bands]
+            for f in futures:
+                f.result()
+        image = self._out.numpy()
+        return np.array(image, dtype=np.float32, copy=True).reshape(self.height, self.width, 3)
+
+    def march_steps(self) -> np.ndarray:
+        """(march, refinement, beam) steps per pixel of the last sample rendered (stats)."""
+        s = self._steps.numpy()
+        return np.stack([s & 0xFFFF, (s >> 16) & 0xFF, s >> 24], axis=-1)
+
+    def hits(self) -> np.ndarray:
+        """(t, x0, z0, status) per pixel of the last sample rendered (`raymarch`)."""
+        return np.array(self._hits.numpy(), copy=True)
+
+    def object_hits(self) -> np.ndarray:
+        """(t, object index or -1) per pixel of the last sample rendered."""
+        return np.array(self._object_hits.numpy(), copy=True)
+
+    def display(self, linear: np.ndarray) -> np.ndarray:
+        """Display-referred RGB in [0, 1]: exposure (``render.exposure`` over
+        `DAYLIGHT_EXPOSURE_EV`), tonemap and sRGB encoding."""
+        r = self.cfg.render
+        return tonemap.display_encode(linear, r.exposure + DAYLIGHT_EXPOSURE_EV,
+                                      tonemap.Tonemap(r.tonemap.value), device=self.device)
+
+
+__all__ = ["Renderer", "ShadeParams", "shade_kernel"]

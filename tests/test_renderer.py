@@ -1,0 +1,217 @@
+"""Rendered images: finite, sky above and sea below, glitter where the mirror says,
+deterministic for any thread count, objects where they project, floats on the surface."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from oceanwarp.warp_runtime import init
+
+init()
+
+from oceanwarp.ocean import sampling  # noqa: E402
+from oceanwarp.render import camera, raymarch, sky  # noqa: E402
+from oceanwarp.render.renderer import Renderer  # noqa: E402
+from oceanwarp.schema import Camera, Config, Render, Scene, SceneObject, Sun  # noqa: E402
+
+WAVES = [(0.35, 3, 1, 0.2), (0.12, -5, 7, 1.1), (0.05, 11, -6, 2.0)]
+
+
+def sea(phase: float = 0.0, scale: float = 1.0):
+    waves = [(a * scale, mx, mz, p + phase * (1 + i)) for i, (a, mx, mz, p) in enumerate(WAVES)]
+    return sampling.analytic_frame(waves, patch_size=48.0, n=128, choppiness=1.0,
+                                   foam_threshold=0.95)
+
+
+def config(w=48, h=32, **kw) -> Config:
+    cam = kw.pop("camera", Camera(position=(0.0, 4.0, 0.0), look_at=(0.0, 1.0, -40.0), fov=50.0))
+    render = Render(width=w, height=h, **kw.pop("render", {}))
+    return Config(camera=cam, render=render, **kw)
+
+
+def render(cfg: Config, frame=None, threads=None, t=0.0):
+    r = Renderer(cfg, device="cpu", threads=threads)
+    img = r.render(sea() if frame is None else frame, t)
+    return r, img
+
+
+def test_sky_above_the_horizon_and_sea_below():
+    cfg = config(camera=Camera(position=(0.0, 5.0, 0.0), yaw=-90.0, pitch=0.0, fov=40.0))
+    r, img = render(cfg)
+    assert img.shape == (32, 48, 3) and img.dtype == np.float32
+    assert np.isfinite(img).all() and (img >= 0).all()
+    status = r.hits()[..., 3]
+    assert np.all(status[:12] == raymarch.HIT_NONE)  # sky
+    assert np.all(status[-12:] == raymarch.HIT_SURFACE)  # sea
+    # Sky pixels are the Preetham sky (through the renderer's table, to ~1 %).
+    dirs, _ = camera.ray_directions(cfg.camera, cfg.render)
+    expected = sky.preetham_sky_np(dirs[:10].reshape(-1, 3), r.sky).reshape(10, 48, 3)
+    np.testing.assert_allclose(img[:10], expected, rtol=0.02, atol=1e-5)
+    disp = r.display(img)
+    assert disp.shape == img.shape and 0.0 <= disp.min() and disp.max() <= 1.0
+    # The sea is darker and bluer-green than the sky above it.
+    assert img[-1].mean() < img[0].mean()
+
+
+def test_sun_glitter_is_at_the_mirror_direction():
+    # A nearly flat sea (waves a tenth of the default) with the sun ahead and up.
+    sun = Sun(elevation=25.0, azimuth=-100.0)
+    cam = Camera(position=(0.0, 8.0, 0.0), yaw=-90.0, pitch=-22.0, fov=50.0)
+    cfg = config(w=96, h=64, camera=cam, sun=sun)
+    r, img = render(cfg, frame=sea(scale=0.1))
+    lum = img @ np.array([0.2126, 0.7152, 0.0722])
+    water = r.hits()[..., 3] == raymarch.HIT_SURFACE
+    s = sky.sun_direction(sun.elevation, sun.azimuth)
+    mirror = np.array([s[0], -s[1], s[2]])
+    expected = camera.project(cam, 96, 64, np.array(cam.position) + 100.0 * mirror)
+    assert 0 <= expected[0] < 96 and 0 <= expected[1] < 64
+    lum = np.where(water, lum, 0.0)
+    # Smooth over 5 x 5 pixels, then the brightest water pixel.
+    k = np.ones(5) / 5
+    sm = np.apply_along_axis(lambda v: np.convolve(v, k, "same"), 0, lum)
+    sm = np.apply_along_axis(lambda v: np.convolve(v, k, "same"), 1, sm)
+    j, i = np.unravel_index(np.argmax(sm), sm.shape)
+    assert math.hypot(i + 0.5 - expected[0], j + 0.5 - expected[1]) < 6.0, (i, j, expected)
+    # And it is a glint: far brighter than the median water pixel.
+    assert lum[j, i] > 20 * np.median(lum[water])
+
+
+def test_renders_are_bit_identical_across_runs_and_thread_counts():
+    cfg = config(w=40, h=30, render={"samples": 3, "filter": "gaussian", "filter_width": 0.6})
+    frame = sea()
+    r1 = Renderer(cfg, threads=1)
+    r2 = Renderer(cfg, threads=2)
+    a = r1.render(frame, 0.0)
+    b = r1.render(frame, 0.0)
+    c = r2.render(frame, 0.0)
+    assert np.array_equal(a, b)
+    assert np.array_equal(a, c)
+    one = Renderer(config(w=40, h=30), threads=2).render(frame, 0.0)
+    assert not np.array_equal(a, one)  # the samples and the filter do change the image
+    assert np.isfinite(a).all()
+
+
+EXTREMES = {
+    "under_water": {"camera": Camera(position=(0.0, -2.0, 0.0), look_at=(0.0, 1.0, -10.0))},
+    "straight_up": {"camera": Camera(position=(0.0, 3.0, 0.0), look_at=(0.0, 100.0, 0.0))},
+    "straight_down": {"camera": Camera(position=(0.0, 3.0, 0.0), look_at=(0.0, -100.0, 0.0))},
+    "under_water_up": {"camera": Camera(position=(0.0, -2.0, 0.0), look_at=(0.0, 100.0, 0.0))},
+    "under_water_down": {"camera": Camera(position=(0.0, -2.0, 0.0), look_at=(0.0, -9.0, 0.0))},
+    "fov_1": {"camera": Camera(position=(0.0, 3.0, 0.0), look_at=(0.0, 0.0, -60.0), fov=1.0)},
+    "fov_170": {"camera": Camera(position=(0.0, 3.0, 0.0), look_at=(0.0, 0.0, -60.0),
+                                 fov=170.0)},
+    "on_the_surface": {"camera": Camera(position=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -60.0))},
+    "image_1x1": {"w": 1, "h": 1},
+    "image_1024x8": {"w": 1024, "h": 8},
+    "sun_below_horizon": {"sun": Sun(elevation=-10.0)},
+}
+
+
+@pytest.mark.parametrize("name", sorted(EXTREMES))
+def test_extreme_views_render_finite(name):
+    kw = dict(EXTREMES[name])
+    w, h = kw.pop("w", 24), kw.pop("h", 16)
+    cfg = config(w=w, h=h, **kw)
+    r, img = render(cfg)
+    assert img.shape == (h, w, 3)
+    assert np.isfinite(img).all(), name
+    assert (img >= 0).all(), name
+    disp = r.display(img)
+    assert np.isfinite(disp).all() and 0.0 <= disp.min() and disp.max() <= 1.0
+
+
+def test_camera_under_water_sees_the_surface_from_below():
+    cfg = config(camera=Camera(position=(0.0, -2.0, 0.0), look_at=(0.0, 5.0, -10.0),
+                               fov=60.0))
+    r, img = render(cfg)
+    status = r.hits()[..., 3]
+    assert (status == raymarch.HIT_SURFACE).mean() > 0.5
+    # Under water everything is tinted by the water: green-blue over red.
+    assert img[..., 2].mean() > img[..., 0].mean()
+
+
+def test_a_sphere_covers_the_pixels_it_projects_to():
+    ball = SceneObject(shape="sphere", position=(1.0, 2.0, -12.0), size=(1.0, 1.0, 1.0),
+                       material={"albedo": (0.9, 0.1, 0.1), "roughness": 0.5})
+    cam = Camera(position=(0.0, 2.5, 0.0), look_at=(1.0, 2.0, -12.0), fov=30.0)
+    cfg = config(w=64, h=48, camera=cam, scene=Scene(objects=[ball]))
+    r, img = render(cfg)
+    oh = r.object_hits()
+    centre = camera.project(cam, 64, 48, np.array(ball.position))
+    dist = np.linalg.norm(np.array(ball.position) - np.array(cam.position))
+    radius_px = math.asin(1.0 / dist) / (2 * math.tan(math.radians(15)) / 48)
+    jj, ii = np.mgrid[0:48, 0:64]
+    rr = np.hypot(ii + 0.5 - centre[0], jj + 0.5 - centre[1])
+    inside = rr < 0.8 * radius_px
+    outside = rr > 1.2 * radius_px
+    assert inside.sum() > 50
+    assert np.all(oh[..., 1][inside] == 0)
+    assert np.all(oh[..., 1][outside] == -1)
+    # The sphere is red and lit: its pixels differ from the scene without it.
+    _r0, empty = render(config(w=64, h=48, camera=cam))
+    assert np.all(np.any(img[inside] != empty[inside], axis=-1))
+    assert img[inside][:, 0].mean() > 2 * img[inside][:, 2].mean()
+    assert np.isfinite(img).all()
+
+
+def test_objects_cast_shadows_on_the_water():
+    sun = Sun(elevation=40.0, azimuth=-90.0)
+    # A large box between the sun and the sea in front of the camera.
+    box = SceneObject(shape="box", position=(0.0, 6.0, -26.0), size=(3.0, 0.3, 3.0))
+    cam = Camera(position=(0.0, 3.0, 0.0), look_at=(0.0, 0.0, -20.0), fov=40.0)
+    lit = config(w=48, h=32, camera=cam, sun=sun, scene=Scene(objects=[box]),
+                 water={"shadows": False})
+    shaded = lit.model_copy(update={"water": lit.water.model_copy(update={"shadows": True})})
+    frame = sea(scale=0.3)
+    r, a = render(lit, frame=frame)
+    _r, b = render(shaded, frame=frame)
+    water = (r.hits()[..., 3] == raymarch.HIT_SURFACE) & (r.object_hits()[..., 1] < 0)
+    darker = (b.sum(-1) < a.sum(-1) - 1e-6) & water
+    assert darker.sum() > 10
+    assert np.all(b[water] <= a[water] + 1e-6)
+
+
+def test_floating_objects_stay_on_the_surface():
+    buoy = SceneObject(shape="capsule", position=(2.0, 0.0, -9.0), size=(0.4, 0.6, 0.4),
+                       draft=0.3, float=True)
+    fixed = SceneObject(shape="box", position=(-3.0, 1.0, -12.0), size=(0.5, 0.5, 0.5))
+    cfg = config(w=32, h=24, scene=Scene(objects=[buoy, fixed]))
+    r = Renderer(cfg)
+    ys = []
+    for step in range(5):
+        frame = sea(phase=0.7 * step)
+        img = r.render(frame, 0.3 * step)
+        assert np.isfinite(img).all()
+        placed = r.objects.placed[0]
+        h, n = sampling.surface_at(frame, [2.0], [-9.0], iterations=8)
+        assert placed.center[0] == 2.0 and placed.center[2] == -9.0
+        assert abs(placed.center[1] - (h[0] - 0.3)) < 1e-4
+        # Tilted to the normal: the local +Y axis is the surface normal.
+        np.testing.assert_allclose(placed.rotation @ [0.0, 1.0, 0.0], n[0], atol=1e-5)
+        np.testing.assert_allclose(r.objects.placed[1].center, fixed.position)
+        ys.append(placed.center[1])
+    assert np.ptp(ys) > 0.05  # it really moves with the waves
+
+
+def test_foam_whitens_the_water_where_the_frame_has_it():
+    cam = Camera(position=(0.0, 6.0, 0.0), look_at=(0.0, 0.0, -12.0), fov=50.0)
+    cfg = config(w=48, h=32, camera=cam)
+    frame = sampling.analytic_frame([(1.6, 3, 1, 0.0)], patch_size=48.0, n=128,
+                                    choppiness=1.2, foam_threshold=0.8)
+    assert frame.foam.numpy().max() > 0.5
+    bare = sampling.analytic_frame([(1.6, 3, 1, 0.0)], patch_size=48.0, n=128,
+                                   choppiness=1.2)
+    r, foamy = render(cfg, frame=frame)
+    _r, plain = render(cfg, frame=bare)
+    water = r.hits()[..., 3] == raymarch.HIT_SURFACE
+    lum_foamy = foamy[water] @ np.array([0.2126, 0.7152, 0.0722])
+    lum_plain = plain[water] @ np.array([0.2126, 0.7152, 0.0722])
+    brighter = lum_foamy > 1.5 * lum_plain
+    assert brighter.mean() > 0.05
+    # Foam is near white: where it brightens the water, red catches up with blue.
+    sel = foamy[water][brighter]
+    assert (sel[:, 0] / sel[:, 2]).mean() > (plain[water][brighter][:, 0]
+                                             / plain[water][brighter][:, 2]).mean()
