@@ -38,6 +38,7 @@ bench: venv
 
 ## Re-bless every regression golden deliberately (refuses to run in CI).
 golden: venv
+	$(BIN)/oceanwarp regress -q || [ $$? -ne 2 ]
 	$(BIN)/oceanwarp bless --all-cases --all -m "$${MSG:-make golden}"
 
 lint: venv

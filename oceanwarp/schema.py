@@ -365,19 +365,26 @@ class Output(Strict):
 
 
 class Regress(Strict):
-    """Per-case regression settings (see `oceanwarp regress`)."""
+    """Per-case regression settings (see `oceanwarp regress`).
+
+    Defaults calibrated by `python bench/bench_regress.py --calibrate`: renders are
+    bit-identical on one machine; FMA contraction (a stand-in for another CPU) moves
+    under 0.75 % of pixels by more than 1e-4, while the smallest real changes
+    (roughness +0.02, sun 1 deg, one frame, choppiness +0.1, another seed) move 5 %
+    to 30 % or more. Comparisons use 16-bit display-encoded frames.
+    """
 
     frames: str | None = F(None, "Frames compared, START:END[:STEP]; null = all.")
-    ssim_mean: float = F(0.985, "Minimum mean SSIM of a frame [1].", ge=0.0, le=1.0)
-    ssim_floor: float = F(0.80, "SSIM below which a pixel counts as bad [1].", ge=-1.0,
+    ssim_mean: float = F(0.999, "Minimum mean SSIM of a frame [1].", ge=0.0, le=1.0)
+    ssim_floor: float = F(0.90, "SSIM below which a pixel counts as bad [1].", ge=-1.0,
                           le=1.0)
-    ssim_bad_fraction: float = F(0.002, "Largest allowed fraction of bad SSIM pixels [1].",
+    ssim_bad_fraction: float = F(0.001, "Largest allowed fraction of bad SSIM pixels [1].",
                                  ge=0.0, le=1.0)
-    abs_fail: float = F(0.06, "Per-pixel absolute difference that counts as failing [1].",
+    abs_fail: float = F(1e-4, "Per-pixel absolute difference that counts as failing [1].",
                         ge=0.0, le=1.0)
-    abs_fail_fraction: float = F(0.01, "Largest allowed fraction of failing pixels [1].",
+    abs_fail_fraction: float = F(0.02, "Largest allowed fraction of failing pixels [1].",
                                  ge=0.0, le=1.0)
-    abs_hard: float = F(0.5, "Any pixel differing more than this fails the frame [1].",
+    abs_hard: float = F(0.25, "Any pixel differing more than this fails the frame [1].",
                         ge=0.0, le=1.0)
 
 

@@ -1,0 +1,271 @@
+"""Benchmark of the regression suite: wall time, and compare time against render time.
+
+    python bench/bench_regress.py [--quick] [--parallel] [--cold] [--json PATH]
+
+Runs the configs/ci cases twice against a temporary golden folder: the first run
+renders every frame (and compiles Warp kernels if the cache is cold) and its frames
+are blessed into the temporary goldens; the second, timed run renders and compares
+every frame. Reports the suite's wall time, per-frame render, compare (SSIM and
+absolute-difference rules) and artefact-writing time, and the compare/render ratio.
+`--parallel` also times -j 2 with threads and with spawned processes; `--cold` times
+a whole `oceanwarp regress` in a subprocess with an empty kernel cache (compile
+included). `run(quick=False) -> dict` is what bench/run.py calls.
+
+    python bench/bench_regress.py --calibrate [--cases NAME ...] [--json PATH]
+
+measures what the default thresholds of `oceanwarp.schema.Regress` are calibrated
+from (see `oceanwarp.regress.compare`): for every case, the metrics between a
+reference render and (noise) a second render, one with another thread count, ones
+with Warp's CPU kernels compiled differently (no vectorizing; FMA contraction);
+(signal) small real changes of the config. Metrics are threshold-free (mean SSIM,
+fractions of pixels below several SSIM floors and above several absolute
+differences); the table also says which cases the schema defaults pass.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CASES_DIR = ROOT / "configs" / "ci"
+QUICK_CASES = ["jonswap", "storm", "floating"]
+
+
+def _suite_pass(suite, cases, golden, out, jobs=1, executor="thread") -> tuple[dict, float]:
+    t = time.perf_counter()
+    res = suite.run(cases, golden, out, jobs=jobs, executor=executor)
+    return res, time.perf_counter() - t
+
+
+def run(quick: bool = False, parallel: bool = False, cold: bool = False) -> dict:
+    os.environ.setdefault("OCEANWARP_KERNEL_CACHE", str(ROOT / ".cache" / "warp"))
+    from oceanwarp.regress import suite
+
+    names = QUICK_CASES if quick else None
+    frame_range = "0:1" if quick else None
+    cases = suite.load_cases(CASES_DIR, names, frame_range)
+    out: dict = {"quick": quick, "cases": len(cases),
+                 "frames": sum(len(c.frames) for c in cases), "cpus": os.cpu_count()}
+    with tempfile.TemporaryDirectory(prefix="bench_regress_") as tmp:
+        golden, o = Path(tmp) / "golden", Path(tmp) / "out"
+        res, out["first_wall_s"] = _suite_pass(suite, cases, golden, o)
+        suite.bless(o, None, "bench", all_frames=True)
+        res, out["wall_s"] = _suite_pass(suite, cases, golden, o)
+        if res["status"] != suite.PASS:
+            raise RuntimeError(f"second run did not pass: {res['counts']}")
+        frames = [f for c in res["cases"] for f in c["frames"]]
+        n = len(frames)
+        render = sum(f["render_s"] for f in frames)
+        compare = sum(f["compare_s"] for f in frames)
+        write = sum(f["write_s"] for f in frames)
+        setup = sum(c["setup_s"] for c in res["cases"])
+        out.update({
+            "setup_s": setup,
+            "render_s_per_frame": render / n,
+            "compare_s_per_frame": compare / n,
+            "write_s_per_frame": write / n,
+            "compare_over_render": compare / max(render, 1e-9),
+            "per_case_s": {c["name"]: round(c["wall_s"], 3) for c in res["cases"]},
+        })
+        if parallel:
+            for executor in ("thread", "process"):
+                _, out[f"wall_s_j2_{executor}"] = _suite_pass(suite, cases, golden, o, 2,
+                                                              executor)
+    if cold:
+        out["cold_wall_s"] = _cold(names, frame_range)
+    return out
+
+
+def _cold(names, frames) -> float:
+    """A whole `oceanwarp regress` in a fresh interpreter with an empty kernel cache."""
+    with tempfile.TemporaryDirectory(prefix="bench_regress_cold_") as tmp:
+        env = dict(os.environ, OCEANWARP_KERNEL_CACHE=str(Path(tmp) / "kernels"))
+        cmd = [sys.executable, "-m", "oceanwarp", "regress", *(names or []),
+               "--golden", str(Path(tmp) / "golden"), "--out", str(Path(tmp) / "out")]
+        if frames:
+            cmd += ["--frames", frames]
+        t = time.perf_counter()
+        r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t
+        if r.returncode not in (0, 3):
+            raise RuntimeError(f"cold regress failed ({r.returncode}): {r.stderr[-2000:]}")
+        return wall
+
+
+# Small real changes a shader or physics edit makes; each should fail the defaults.
+CHANGES = {
+    "roughness +0.02": lambda c: [f"water.roughness={c.water.roughness + 0.02}"],
+    "sun azimuth +1 deg": lambda c: [f"sun.azimuth={c.sun.azimuth + 1.0}"],
+    "sun elevation +1 deg": lambda c: [f"sun.elevation={c.sun.elevation + 1.0}"],
+    "one frame later": lambda c: [f"animation.start={c.animation.start + 1 / c.animation.fps}"],
+    "choppiness +0.1": lambda c: [f"ocean.choppiness={c.ocean.choppiness + 0.1}"],
+    "seed +1": lambda c: [f"seed={c.seed + 1}"],
+    "exposure +0.1 EV": lambda c: [f"render.exposure={c.render.exposure + 0.1}"],
+    "crest scatter x1.2": lambda c: [f"water.sss_crest={c.water.sss_crest * 1.2}"],
+}
+# Noise: the same render compiled differently. Warp compiles CPU kernels for the host
+# (-march=native) with FP contraction off; -ffp-contract=fast puts an FMA wherever one
+# fits, the kind of last-bit difference another compiler, CPU or device makes.
+NOISE_FLAGS = {
+    "noise: no vectorizing": "-march=native -fno-vectorize -fno-slp-vectorize",
+    "noise: FMA contraction": "-march=native -ffp-contract=fast",
+}
+FLOORS = (0.5, 0.8, 0.9, 0.95, 0.98)
+LEVELS = (1e-4, 3e-4, 1e-3, 4e-3, 1.6e-2)  # absolute display difference
+CAL_FRAMES = (0, 4)
+
+
+def metrics(golden, new) -> dict:
+    """Threshold-free distances between two quantised display frames in [0, 1]."""
+    import numpy as np
+
+    from oceanwarp.regress import compare
+
+    score, smap = compare.ssim(golden, new)
+    d = np.abs(new - golden).max(axis=2)
+    return {"ssim_mean": score, "ssim_min": float(smap.min()),
+            **{f"ssim<{f:g}": float((smap < f).mean()) for f in FLOORS},
+            "abs_max": float(d.max()),
+            **{f"abs>{v:g}": float((d > v).mean()) for v in LEVELS}}
+
+
+def _render(path, overrides=(), threads=None):
+    from oceanwarp import config
+    from oceanwarp.pipeline import FrameRenderer
+
+    fr = FrameRenderer(config.load(path, list(overrides)), threads=threads)
+    return [fr.display(fr.linear(f)) for f in CAL_FRAMES]
+
+
+def render_npz(out: str, flags: str | None, names=None) -> None:
+    """Reference frames of every case, compiled with Warp CPU `flags`, into an npz."""
+    import numpy as np
+    import warp as wp
+
+    from oceanwarp.regress import suite
+
+    if flags is not None:
+        wp.config.cpu_compiler_flags = flags
+    frames = {}
+    for case in suite.load_cases(CASES_DIR, names):
+        for f, img in zip(CAL_FRAMES, _render(case.path), strict=True):
+            frames[f"{case.name}/{f}"] = img
+    np.savez(out, **frames)
+
+
+def calibrate(names=None) -> dict:
+    """Metrics of noise and of small real changes for every case (see the docstring)."""
+    import numpy as np
+
+    os.environ.setdefault("OCEANWARP_KERNEL_CACHE", str(ROOT / ".cache" / "warp"))
+    from oceanwarp.regress import compare, suite
+
+    bits = suite.GOLDEN_BITS
+    other = {}
+    with tempfile.TemporaryDirectory(prefix="bench_calibrate_") as tmp:
+        for label, flags in NOISE_FLAGS.items():
+            npz = Path(tmp) / "frames.npz"
+            cmd = [sys.executable, __file__, "--render-npz", str(npz), "--cpu-flags", flags,
+                   *(["--cases", *names] if names else [])]
+            subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True)
+            with np.load(npz) as z:
+                other[label] = {k: z[k] for k in z.files}
+    out: dict = {"golden_bits": bits, "thresholds": {}, "cases": {}}
+    for case in suite.load_cases(CASES_DIR, names):
+        out["thresholds"][case.name] = case.thresholds.model_dump()
+        ref = _render(case.path)
+        variants = {"noise: rerun": _render(case.path),
+                    "noise: 1 thread": _render(case.path, threads=1)}
+        for label, frames in other.items():
+            variants[label] = [frames[f"{case.name}/{f}"] for f in CAL_FRAMES]
+        for name, change in CHANGES.items():
+            variants[name] = _render(case.path, change(case.cfg))
+        out["cases"][case.name] = {
+            name: [metrics(compare.quantize(a, bits), compare.quantize(b, bits))
+                   for a, b in zip(ref, imgs, strict=True)]
+            for name, imgs in variants.items()}
+        print(f"calibrated {case.name}", file=sys.stderr, flush=True)
+    return out
+
+
+def print_calibration(cal: dict, thresholds=None) -> None:
+    """Per variant: the worst noise / weakest signal over cases and frames, and which
+    cases pass with their own thresholds (or with `thresholds` for every case)."""
+    from oceanwarp.schema import Regress
+
+    cases = cal["cases"]
+    keys = ["ssim_mean", "ssim<0.9", "ssim<0.98", "abs_max", "abs>0.0001", "abs>0.001",
+            "abs>0.004"]
+    print(f"{cal['golden_bits']}-bit frames; thresholds: "
+          + (str(thresholds.model_dump()) if thresholds else "each case's regress block"))
+    print(f"{'variant':24s}" + "".join(f"{k:>11s}" for k in keys) + "  passing cases")
+    for v in next(iter(cases.values())):
+        per = [m for c in cases.values() for m in c[v]]
+        noise = v.startswith("noise")
+        pick = (min, max) if noise else (max, min)  # worst noise, weakest signal
+
+        def agg(k, per=per, pick=pick):
+            return (pick[0] if k == "ssim_mean" else pick[1])(m[k] for m in per)
+
+        passing = [c for c, d in cases.items()
+                   if all(_passes(m, thresholds or Regress(**cal["thresholds"][c]))
+                          for m in d[v])]
+        shown = "all" if len(passing) == len(cases) else ", ".join(passing) or "none"
+        print(f"{v:24s}" + "".join(f"{agg(k):11.5f}" for k in keys) + f"  {shown}")
+
+
+def _passes(m: dict, thr) -> bool:
+    """Whether metrics `m` pass `thr`, with thresholds snapped to the measured levels."""
+    floor = min(FLOORS, key=lambda f: abs(f - thr.ssim_floor))
+    level = min(LEVELS, key=lambda v: abs(v - thr.abs_fail))
+    return (m["ssim_mean"] >= thr.ssim_mean and m[f"ssim<{floor:g}"] <= thr.ssim_bad_fraction
+            and m[f"abs>{level:g}"] <= thr.abs_fail_fraction and m["abs_max"] <= thr.abs_hard)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="3 cases, 2 frames each")
+    ap.add_argument("--parallel", action="store_true", help="also time -j 2 both ways")
+    ap.add_argument("--cold", action="store_true",
+                    help="also time a cold run (empty kernel cache) in a subprocess")
+    ap.add_argument("--json", metavar="PATH", help="write the results as JSON")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="measure noise and small real changes per case instead")
+    ap.add_argument("--cases", nargs="*", help="with --calibrate: only these cases")
+    ap.add_argument("--render-npz", metavar="PATH", help=argparse.SUPPRESS)
+    ap.add_argument("--cpu-flags", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.render_npz:
+        render_npz(args.render_npz, args.cpu_flags, args.cases)
+        return 0
+    if args.calibrate:
+        cal = calibrate(names=args.cases)
+        print_calibration(cal)
+        if args.json:
+            Path(args.json).write_text(json.dumps(cal, indent=1) + "\n")
+        return 0
+    r = run(quick=args.quick, parallel=args.parallel, cold=args.cold)
+    print(f"regression suite: {r['cases']} cases, {r['frames']} frames on {r['cpus']} CPU(s)")
+    print(f"  first run (renders, kernels from cache or compiled): {r['first_wall_s']:.1f} s")
+    print(f"  timed run: {r['wall_s']:.1f} s wall, setup {r['setup_s']:.1f} s")
+    print(f"  per frame: render {1e3 * r['render_s_per_frame']:.0f} ms, compare "
+          f"{1e3 * r['compare_s_per_frame']:.1f} ms, write artefacts "
+          f"{1e3 * r['write_s_per_frame']:.1f} ms")
+    print(f"  compare / render: {r['compare_over_render']:.3f}")
+    for k in ("wall_s_j2_thread", "wall_s_j2_process", "cold_wall_s"):
+        if k in r:
+            print(f"  {k}: {r[k]:.1f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

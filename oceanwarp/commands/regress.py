@@ -1,0 +1,71 @@
+"""`oceanwarp regress [CASE|GLOB|PATH ...] [--golden DIR] [--out DIR] [-j N] [--frames ...]`.
+
+Renders each regression case (default: every config in configs/ci) in memory and
+compares its frames with the goldens. Exit status: 0 every frame passed, 1 a frame
+regressed (or NaN/Inf, or a case could not render), 2 bad usage or a bad case config,
+3 a golden is missing (the new frames are written so `oceanwarp bless` can accept
+them). The golden folder is only read.
+"""
+
+from __future__ import annotations
+
+from oceanwarp import cli
+
+DEFAULTS = {"cases_dir": "configs/ci", "golden": "golden", "out": "out/regress"}
+
+
+def setup(p) -> None:
+    p.add_argument("cases", nargs="*", metavar="CASE",
+                   help="case names or globs in --cases-dir, or config paths "
+                        "(default: every case)")
+    p.add_argument("--cases-dir", default=DEFAULTS["cases_dir"], metavar="DIR",
+                   help="folder of case configs; files starting with _ are shared bases "
+                        "(default: %(default)s)")
+    p.add_argument("--golden", default=DEFAULTS["golden"], metavar="DIR",
+                   help="golden frames and manifest.json, only read (default: %(default)s)")
+    p.add_argument("--out", default=DEFAULTS["out"], metavar="DIR",
+                   help="artefacts, report.html, results.json, junit.xml "
+                        "(default: %(default)s)")
+    p.add_argument("-j", "--jobs", type=int, default=1, metavar="N",
+                   help="cases rendered in parallel (default: 1)")
+    p.add_argument("--executor", choices=("thread", "process"), default="thread",
+                   help="how -j runs cases in parallel: threads (Warp launches release "
+                        "the GIL; measured faster) or spawned processes "
+                        "(default: %(default)s)")
+    cli.add_frames_arg(p)
+    cli.add_device_arg(p)
+
+
+def run(args, console: cli.Console) -> int:
+    from oceanwarp.regress import report, suite
+
+    if args.jobs < 1:
+        raise cli.CommandError(f"-j: must be >= 1, got {args.jobs}")
+    try:
+        cases = suite.load_cases(args.cases_dir, args.cases, args.frames)
+    except suite.SuiteError as e:
+        raise cli.CommandError(str(e), e.code) from None
+    if not cases:
+        raise cli.CommandError(f"no cases in {args.cases_dir}", cli.EXIT_MISSING)
+    if args.device != "cpu":
+        from oceanwarp import warp_runtime
+
+        try:
+            warp_runtime.check_device(args.device)
+        except ValueError as e:
+            raise cli.CommandError(str(e)) from None
+    flags = {k: getattr(args, k) for k in DEFAULTS
+             if str(getattr(args, k)) != DEFAULTS[k]}
+    nframes = sum(len(c.frames) for c in cases)
+    console.info(f"regress: {len(cases)} case(s), {nframes} frame(s), -j {args.jobs}")
+
+    def log(entry):
+        console.info(report.case_line(entry))
+
+    try:
+        results = suite.run(cases, args.golden, args.out, jobs=args.jobs, device=args.device,
+                            executor=args.executor, log=log, flags=flags)
+    except suite.SuiteError as e:
+        raise cli.CommandError(str(e), e.code) from None
+    console.info(report.summary(results))
+    return suite.exit_code(results)

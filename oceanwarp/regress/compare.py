@@ -1,0 +1,325 @@
+"""Comparing a rendered frame with its golden: the rules, their order, the evidence.
+
+This is the only module that imports scikit-image. A frame is judged by these rules,
+in this order (the first two are hard failures that stop the comparison):
+
+1. ``shape``: golden and new frame have the same H x W x C.
+2. ``finite``: no NaN or Inf anywhere in the linear or display-encoded new frame.
+   (One NaN makes the SSIM mean NaN, and ``nan < limit`` is False: a silent pass.)
+3. ``ssim_mean``: the mean SSIM of the display-encoded frames is at least
+   ``regress.ssim_mean``. SSIM follows Wang et al. 2004: an 11-tap Gaussian window of
+   sigma 1.5, population covariance, data range 1, each RGB channel on its own.
+4. ``ssim_bad_fraction``: the fraction of pixels whose SSIM (mean over channels) is
+   below ``regress.ssim_floor`` is at most ``regress.ssim_bad_fraction``. The SSIM
+   mean skips a 5 px border and averages local defects away (a 4x4 black hole still
+   scores 0.998), the map does not.
+5. ``abs_fail_fraction``: the fraction of pixels whose largest channel difference is
+   above ``regress.abs_fail`` is at most ``regress.abs_fail_fraction``. SSIM is
+   computed per channel and barely sees a hue shift; this rule does.
+6. ``abs_hard``: no pixel's largest channel difference is above ``regress.abs_hard``.
+
+Frames are compared display-encoded (exposure, tonemap, sRGB) and quantised to the
+golden's PNG code values (16-bit), so that two bit-identical renders compare exactly
+equal and dark flat areas do not dominate as they would in linear HDR.
+
+How the default thresholds (`oceanwarp.schema.Regress`) were calibrated
+-------------------------------------------------------------------------
+``python bench/bench_regress.py --calibrate`` renders frames 0 and 4 of every
+``configs/ci`` case, quantises them to 16 bits like the goldens, and measures
+threshold-free metrics against a reference render for two sets of variants:
+
+* Noise, what must pass. A second render, 1 thread instead of all, Warp's CPU kernels
+  compiled without vectorisation: bit-identical (every metric exact). Kernels compiled
+  with FMA contraction (``-ffp-contract=fast``; Warp compiles with contraction off), a
+  stand-in for the last-bit differences of another compiler, CPU or device: every case
+  but storm keeps mean SSIM >= 0.99999, no pixel below SSIM 0.9, <= 0.75 % of pixels
+  differing by more than 1e-4 and a largest difference of 0.0135. storm's breaking
+  foam is chaotic: mean SSIM 0.9992, 0.09 % of pixels below 0.9, 3 % above 1e-4, one
+  pixel off by 0.21, hence its own looser `regress:` block.
+* Signal, what must fail. Water roughness +0.02, sun moved 1 degree (azimuth,
+  elevation), one frame later, choppiness +0.1, another seed, exposure +0.1 EV. The
+  weakest is roughness: it moves no pixel by more than 0.001 (a quarter of an 8-bit
+  code), but 5.2 % (hazy) to 33 % of the pixels by more than 1e-4. The others move at
+  least 31 % of the pixels by more than 1e-4.
+
+So goldens are 16-bit (8-bit codes hide the roughness change: 1-3 % of pixels flip by
+one code, as many as under FMA noise), and the limits are
+
+* abs_fail 1e-4 with abs_fail_fraction 0.02: near the geometric mean of the worst
+  noise (0.75 %) and the weakest signal (5.2 %); this rule carries the sensitivity;
+* ssim_mean 0.999, ssim_floor 0.9 with ssim_bad_fraction 0.001 (37 pixels; a 4x4
+  hole puts 0.2-0.5 % of the pixels below 0.9): structure guards about 100x above the
+  noise; they catch holes, shifts and broken borders, also in a flat sky;
+* abs_hard 0.25: 18x the worst noise outside storm; no single pixel may jump.
+
+`NOISE` and `SIGNAL` below record the numbers; rerun the calibration after renderer
+changes and compare before touching a limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# Wang et al. 2004: Gaussian window sigma 1.5 (11 taps), population covariance.
+SSIM_OPTIONS = dict(gaussian_weights=True, sigma=1.5, use_sample_covariance=False,
+                    data_range=1.0, channel_axis=-1, full=True)
+MIN_SIDE = 11  # skimage's Gaussian window needs at least this many pixels per side
+
+DIFF_GAIN = 10.0  # amplification of the absolute-difference artefact image
+
+# The calibration behind the defaults (bench/bench_regress.py --calibrate, 15 cases,
+# 16-bit frames): worst noise and weakest signal, per metric, outside storm.
+NOISE = {"ssim_mean": 0.99999, "ssim_bad_fraction@0.9": 0.0, "abs_fail_fraction@1e-4": 0.0075,
+         "abs_max": 0.0135}
+NOISE_STORM = {"ssim_mean": 0.99922, "ssim_bad_fraction@0.9": 0.00092,
+               "abs_fail_fraction@1e-4": 0.0297, "abs_max": 0.208}
+SIGNAL = {"roughness +0.02": {"abs_fail_fraction@1e-4": 0.052, "abs_max": 0.0002},
+          "sun azimuth +1 deg": {"abs_fail_fraction@1e-4": 0.32},
+          "one frame later": {"abs_fail_fraction@1e-4": 0.34},
+          "choppiness +0.1": {"abs_fail_fraction@1e-4": 0.31},
+          "seed +1": {"abs_fail_fraction@1e-4": 0.44}}
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class RuleFailure:
+    """One broken rule: its name, the measured value, the limit and a readable line."""
+
+    rule: str
+    value: float
+    limit: float
+    message: str
+    hard: bool = False
+
+    def to_dict(self) -> dict:
+        return {"rule": self.rule, "value": float(self.value), "limit": float(self.limit),
+                "message": self.message, "hard": bool(self.hard)}
+
+
+@dataclass(frozen=True)
+class Pixel:
+    """A pixel of interest: position (x right, y down) and both colours."""
+
+    x: int
+    y: int
+    golden: tuple[float, float, float]
+    new: tuple[float, float, float]
+    diff: float
+    ssim: float
+
+    def to_dict(self) -> dict:
+        return {"x": int(self.x), "y": int(self.y),
+                "golden": [float(v) for v in self.golden],
+                "new": [float(v) for v in self.new],
+                "diff": float(self.diff), "ssim": float(self.ssim)}
+
+    def describe(self) -> str:
+        def rgb(c):
+            return "(" + ", ".join(f"{v:.3f}" for v in c) + ")"
+
+        return (f"worst pixel ({self.x}, {self.y}): golden {rgb(self.golden)} "
+                f"new {rgb(self.new)}, max channel diff {self.diff:.3f}, "
+                f"SSIM {self.ssim:.3f}")
+
+
+@dataclass
+class Comparison:
+    """The verdict on one frame, with metrics for reports and maps for artefacts."""
+
+    failures: list[RuleFailure] = field(default_factory=list)
+    metrics: dict[str, float] = field(default_factory=dict)
+    worst: Pixel | None = None
+    diff: np.ndarray | None = None  # H x W x C absolute difference
+    ssim_map: np.ndarray | None = None  # H x W, SSIM averaged over channels
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    @property
+    def hard(self) -> bool:
+        return any(f.hard for f in self.failures)
+
+    def to_dict(self) -> dict:
+        return {"ok": self.ok,
+                "failures": [f.to_dict() for f in self.failures],
+                "metrics": {k: float(v) for k, v in self.metrics.items()},
+                "worst": self.worst.to_dict() if self.worst else None}
+
+
+# --------------------------------------------------------------------------- rules
+
+
+def quantize(display: np.ndarray, bits: int = 8) -> np.ndarray:
+    """Display values as the float32 code values / peak that a PNG of `bits` holds."""
+    peak = (1 << bits) - 1
+    q = np.rint(np.clip(np.nan_to_num(display, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+                * peak)
+    return (q / peak).astype(np.float32)
+
+
+def nonfinite(name: str, a: np.ndarray | None) -> RuleFailure | None:
+    """A hard `finite` failure naming the first non-finite pixel of `a`, or None."""
+    if a is None:
+        return None
+    bad = ~np.isfinite(a)
+    if a.ndim == 3:
+        bad = bad.any(axis=2)
+    n = int(bad.sum())
+    if n == 0:
+        return None
+    y, x = (int(v) for v in np.argwhere(bad)[0])
+    v = a[y, x]
+    kinds = sorted({"NaN" if np.isnan(c) else "Inf" for c in np.ravel(v) if not np.isfinite(c)})
+    return RuleFailure("finite", float(n), 0.0,
+                       f"finite: {n} pixel(s) of the {name} frame are {'/'.join(kinds)}, "
+                       f"first at ({x}, {y})", hard=True)
+
+
+def ssim(golden: np.ndarray, new: np.ndarray) -> tuple[float, np.ndarray]:
+    """Mean SSIM and the H x W SSIM map (mean over channels), Wang et al. parameters."""
+    try:
+        from skimage.metrics import structural_similarity
+    except ImportError as e:  # pragma: no cover - dependency is mandatory
+        raise ImportError("scikit-image is not installed: pip install scikit-image") from e
+    g = np.asarray(golden, dtype=np.float32)
+    n = np.asarray(new, dtype=np.float32)
+    if g.ndim == 2:
+        g, n = g[..., None], n[..., None]
+    score, smap = structural_similarity(g, n, **SSIM_OPTIONS)
+    return float(score), smap.mean(axis=2).astype(np.float32)
+
+
+def compare(golden: np.ndarray, new: np.ndarray, thresholds,
+            linear: np.ndarray | None = None, display: np.ndarray | None = None
+            ) -> Comparison:
+    """Judge `new` against `golden` (H x W x C display values in [0, 1]).
+
+    `thresholds` is a `oceanwarp.schema.Regress`. `linear` and `display` are the new
+    frame before encoding and quantisation, checked for NaN/Inf; `new` itself is
+    checked too. Every rule is evaluated (not just the first broken one) so that the
+    report shows the whole picture.
+    """
+    thr = thresholds
+    golden = np.asarray(golden, dtype=np.float32)
+    new = np.asarray(new, dtype=np.float32)
+    out = Comparison()
+    if golden.shape != new.shape:
+        out.failures.append(RuleFailure(
+            "shape", 0.0, 0.0, f"shape: new frame is {_shape(new)}, golden is "
+            f"{_shape(golden)}", hard=True))
+        return out
+    if golden.ndim != 3 or min(golden.shape[:2]) < MIN_SIDE:
+        out.failures.append(RuleFailure(
+            "shape", 0.0, float(MIN_SIDE), f"shape: frames must be H x W x C with "
+            f"H, W >= {MIN_SIDE} for SSIM, got {_shape(new)}", hard=True))
+        return out
+    for name, a in (("linear", linear), ("display", display), ("new", new)):
+        bad = nonfinite(name, a)
+        if bad is not None:
+            out.failures.append(bad)
+            break
+    finite = not out.failures
+    if not finite:  # artefact maps still show where it went wrong
+        new = np.nan_to_num(new, nan=0.0, posinf=1.0, neginf=0.0)
+        if display is not None:
+            new = np.where(np.isfinite(display), new, 0.0).astype(np.float32)
+
+    diff = np.abs(new - golden)
+    dmax = diff.max(axis=2)
+    score, smap = ssim(golden, new)
+    npx = dmax.size
+    m = out.metrics
+    m["ssim_mean"] = score
+    m["ssim_min"] = float(smap.min())
+    m["ssim_bad_fraction"] = float((smap < thr.ssim_floor).sum()) / npx
+    m["abs_max"] = float(dmax.max())
+    m["abs_mean"] = float(diff.mean())
+    m["abs_fail_fraction"] = float((dmax > thr.abs_fail).sum()) / npx
+    m["mean_color_shift"] = float(np.abs((new - golden).reshape(-1, new.shape[2])
+                                         .mean(axis=0)).max())
+    out.diff, out.ssim_map = diff, smap
+
+    if finite:
+        if not score >= thr.ssim_mean:  # written so that NaN fails
+            out.failures.append(RuleFailure(
+                "ssim_mean", score, thr.ssim_mean,
+                f"ssim_mean: {score:.5f} < {thr.ssim_mean:.5f}"))
+        bf = m["ssim_bad_fraction"]
+        if not bf <= thr.ssim_bad_fraction:
+            out.failures.append(RuleFailure(
+                "ssim_bad_fraction", bf, thr.ssim_bad_fraction,
+                f"ssim_bad_fraction: {_pct(bf)} of pixels have SSIM < {thr.ssim_floor:g} "
+                f"(limit {_pct(thr.ssim_bad_fraction)}; lowest {m['ssim_min']:.3f})"))
+        af = m["abs_fail_fraction"]
+        if not af <= thr.abs_fail_fraction:
+            out.failures.append(RuleFailure(
+                "abs_fail_fraction", af, thr.abs_fail_fraction,
+                f"abs_fail_fraction: {_pct(af)} of pixels differ by more than "
+                f"{thr.abs_fail:g} (limit {_pct(thr.abs_fail_fraction)})"))
+        if not m["abs_max"] <= thr.abs_hard:
+            out.failures.append(RuleFailure(
+                "abs_hard", m["abs_max"], thr.abs_hard,
+                f"abs_hard: a pixel differs by {m['abs_max']:.3f} > {thr.abs_hard:g}",
+                hard=True))
+
+    y, x = np.unravel_index(int(np.argmax(dmax)), dmax.shape)
+    if dmax[y, x] == 0.0:  # identical values: point at the lowest SSIM instead
+        y, x = np.unravel_index(int(np.argmin(smap)), smap.shape)
+    out.worst = Pixel(int(x), int(y), _rgb(golden[y, x]), _rgb(new[y, x]),
+                      float(dmax[y, x]), float(smap[y, x]))
+    return out
+
+
+def compare_sequence(goldens, news, thresholds) -> list[Comparison]:
+    """Compare frame i of `news` with frame i of `goldens`; the sequence fails if any does."""
+    goldens, news = list(goldens), list(news)
+    if len(goldens) != len(news):
+        raise ValueError(f"sequence lengths differ: {len(news)} new vs {len(goldens)} golden")
+    return [compare(g, n, thresholds) for g, n in zip(goldens, news, strict=True)]
+
+
+# --------------------------------------------------------------------------- artefacts
+
+
+def diff_image(diff: np.ndarray, gain: float = DIFF_GAIN) -> np.ndarray:
+    """Absolute difference amplified by `gain`, as displayable RGB in [0, 1]."""
+    d = np.clip(np.asarray(diff, dtype=np.float32) * gain, 0.0, 1.0)
+    if d.ndim == 2:
+        d = np.repeat(d[..., None], 3, axis=2)
+    return d[..., :3]
+
+
+# An inferno-like ramp: black (SSIM 1) through purple and orange to pale yellow.
+_RAMP = np.array([[0.0, 0.0, 0.02], [0.26, 0.04, 0.41], [0.58, 0.15, 0.40],
+                  [0.87, 0.32, 0.23], [0.99, 0.64, 0.04], [0.99, 1.0, 0.64]], np.float32)
+
+
+def ssim_heatmap(ssim_map: np.ndarray, floor: float) -> np.ndarray:
+    """SSIM map as RGB: dark where equal, bright toward `floor`, cyan below it."""
+    s = np.asarray(ssim_map, dtype=np.float32)
+    t = np.sqrt(np.clip((1.0 - s) / max(1.0 - floor, 1e-6), 0.0, 1.0))
+    xs = np.linspace(0.0, 1.0, len(_RAMP))
+    rgb = np.stack([np.interp(t, xs, _RAMP[:, c]) for c in range(3)], axis=-1)
+    rgb[s < floor] = (0.0, 1.0, 1.0)
+    return rgb.astype(np.float32)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _rgb(v) -> tuple[float, float, float]:
+    v = [float(c) for c in np.ravel(v)][:3]
+    return tuple(v + [v[-1]] * (3 - len(v)))  # type: ignore[return-value]
+
+
+def _shape(a: np.ndarray) -> str:
+    return " x ".join(str(s) for s in a.shape)
+
+
+def _pct(f: float) -> str:
+    return f"{100.0 * f:.3f} %"

@@ -1,0 +1,584 @@
+"""The regression suite: cases, goldens, the manifest, running and blessing.
+
+A *case* is a YAML config in ``configs/ci/`` (files whose name starts with ``_`` are
+shared bases for ``extends``, not cases); its name is the file stem. Its goldens are
+``golden/<case>/<frame>.png`` (16-bit PNG of the display-encoded frame, 4-digit frame
+numbers) described by ``golden/manifest.json``.
+
+`run` renders each case's frames in memory, compares them with the goldens
+(`oceanwarp.regress.compare`) and writes artefacts into the output folder::
+
+    out/regress/<case>/<frame>.new.png     the frame just rendered (what bless copies)
+    out/regress/<case>/<frame>.golden.png  a copy of the golden
+    out/regress/<case>/<frame>.diff.png    |new - golden| x 10
+    out/regress/<case>/<frame>.ssim.png    SSIM heat map (cyan: below ssim_floor)
+    out/regress/report.html, results.json, junit.xml
+
+It never writes into the golden folder. `bless` is the only writer of goldens: it
+copies frames reviewed in the last run (read from its ``results.json``, checked by
+hash) and records them in the manifest.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import fnmatch
+import hashlib
+import json
+import os
+import platform
+import re
+import shutil
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from oceanwarp import __version__
+
+RESULTS_SCHEMA = 1
+MANIFEST_SCHEMA = 1
+MANIFEST = "manifest.json"
+RESULTS = "results.json"
+GOLDEN_BITS = 16  # 8-bit codes hide real changes (see oceanwarp.regress.compare)
+DEFAULT_CASES = Path("configs/ci")
+DEFAULT_GOLDEN = Path("golden")
+DEFAULT_OUT = Path("out/regress")
+ARTEFACTS = ("new", "golden", "diff", "ssim")
+_ARTEFACT_RE = re.compile(r"^\d{4,}\.(new|golden|diff|ssim)\.png$")
+
+# Frame and case statuses. A frame is pass, fail (a rule broke, or NaN/Inf even with
+# no golden) or new (no golden yet); a case is the worst of its frames, or error when
+# it could not be rendered at all.
+PASS, FAIL, NEW, ERROR = "pass", "fail", "new", "error"
+_RANK = {PASS: 0, NEW: 1, FAIL: 2, ERROR: 3}
+
+
+class SuiteError(Exception):
+    """A clean failure with an exit code (2 usage, 3 missing input)."""
+
+    def __init__(self, message: str, code: int = 2):
+        super().__init__(message)
+        self.code = code
+
+
+# --------------------------------------------------------------------------- cases
+
+
+@dataclass
+class Case:
+    name: str
+    path: Path
+    cfg: object  # oceanwarp.schema.Config
+    frames: list[int]
+    selector: str  # how to name it on a command line (its name, or its path)
+
+    @property
+    def thresholds(self):
+        return self.cfg.regress
+
+
+def case_files(cases_dir: str | Path) -> list[Path]:
+    """The case configs in a folder: *.yaml / *.yml not starting with `_` or `.`."""
+    d = Path(cases_dir)
+    if not d.is_dir():
+        raise SuiteError(f"{d}: no such cases folder", 3)
+    files = [p for p in d.iterdir() if p.suffix in (".yaml", ".yml") and p.is_file()
+             and not p.name.startswith(("_", "."))]
+    return sorted(files, key=lambda p: p.stem)
+
+
+def select_cases(cases_dir: str | Path, selectors: list[str] | None) -> list[tuple[Path, str]]:
+    """Resolve CASE names, globs or config paths to (path, selector), in suite order."""
+    files = case_files(cases_dir) if not selectors or any(
+        not _is_path(s) for s in selectors) else []
+    if not selectors:
+        return [(p, p.stem) for p in files]
+    chosen: dict[Path, str] = {}
+    for sel in selectors:
+        if _is_path(sel):
+            p = Path(sel)
+            if not p.is_file():
+                raise SuiteError(f"{sel}: no such case config", 3)
+            chosen.setdefault(p, sel)
+            continue
+        hits = ([p for p in files if p.stem == sel]
+                or [p for p in files if fnmatch.fnmatchcase(p.stem, sel)])
+        if not hits:
+            known = ", ".join(p.stem for p in files) or "none"
+            raise SuiteError(f"no case matches {sel!r} in {cases_dir} (cases: {known})")
+        for p in hits:
+            chosen.setdefault(p, p.stem)
+    return sorted(chosen.items(), key=lambda kv: kv[0].stem)
+
+
+def _is_path(sel: str) -> bool:
+    return sel.endswith((".yaml", ".yml")) or os.sep in sel
+
+
+def load_cases(cases_dir: str | Path = DEFAULT_CASES, selectors: list[str] | None = None,
+               frames: str | None = None) -> list[Case]:
+    """Load and validate the selected cases; every config problem is raised at once."""
+    from oceanwarp import config
+    from oceanwarp.frames import FrameRange, FrameRangeError
+
+    cases, issues = [], []
+    names: dict[str, Path] = {}
+    for path, sel in select_cases(cases_dir, selectors):
+        name = path.stem
+        if name in names:
+            raise SuiteError(f"two cases are named {name!r}: {names[name]} and {path}")
+        names[name] = path
+        try:
+            cfg = config.load(path)
+        except config.ConfigError as e:
+            issues += e.issues
+            continue
+        text = frames or cfg.regress.frames
+        try:
+            fr = (FrameRange.parse(text, cfg.animation.frames) if text
+                  else FrameRange.all(cfg.animation.frames))
+        except FrameRangeError as e:
+            where = "--frames" if frames else f"{path}: regress.frames"
+            raise SuiteError(f"{name}: {where}: {str(e).removeprefix('--frames: ')}") \
+                from None
+        cases.append(Case(name, path, cfg, list(fr), sel))
+    if issues:
+        raise config.ConfigError(issues)
+    return cases
+
+
+# --------------------------------------------------------------------------- goldens
+
+
+def golden_file(golden_dir: str | Path, case: str, frame: int) -> Path:
+    return Path(golden_dir) / case / f"{frame:04d}.png"
+
+
+def artefact_file(out_dir: str | Path, case: str, frame: int, kind: str) -> Path:
+    return Path(out_dir) / case / f"{frame:04d}.{kind}.png"
+
+
+def pixel_hash(codes) -> str:
+    """sha256 of decoded pixels: shape, dtype and the C-order code values."""
+    import numpy as np
+
+    a = np.ascontiguousarray(codes)
+    h = hashlib.sha256(f"{a.shape}|{a.dtype.str}|".encode())
+    h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def read_manifest(golden_dir: str | Path) -> dict:
+    p = Path(golden_dir) / MANIFEST
+    if not p.is_file():
+        return {"schema": MANIFEST_SCHEMA, "cases": {}}
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, ValueError) as e:
+        raise SuiteError(f"{p}: cannot read the golden manifest: {e}", 1) from None
+    if not isinstance(data, dict) or not isinstance(data.get("cases"), dict):
+        raise SuiteError(f"{p}: not a golden manifest (no 'cases' mapping)", 1)
+    return data
+
+
+def environment(device: str = "cpu") -> dict:
+    """What produced a frame: versions, CPU model, platform, device."""
+    from importlib import metadata
+
+    def version(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    return {"oceanwarp": __version__, "warp": version("warp-lang"),
+            "numpy": version("numpy"), "scikit-image": version("scikit-image"),
+            "python": sys.version.split()[0], "platform": platform.platform(),
+            "cpu": cpu_model(), "device": device}
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith(("model name", "hardware", "cpu model")):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def _write_json(path: Path, data) -> None:
+    from oceanwarp.io.images import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1, sort_keys=False) + "\n")
+
+
+# --------------------------------------------------------------------------- running
+
+
+@dataclass
+class Job:
+    """Everything a worker needs to run one case (picklable for process pools)."""
+
+    case: Case
+    golden_dir: Path
+    out_dir: Path
+    device: str
+    threads: int | None
+    manifest: dict = field(default_factory=dict)  # this case's manifest entry
+
+
+def run_case(job: Job) -> dict:
+    """Render, compare and write artefacts for one case; returns its results entry."""
+    case = job.case
+    t0 = time.perf_counter()
+    entry = {"name": case.name, "config": str(case.path), "selector": case.selector,
+             "status": PASS, "frames": [], "error": None,
+             "thresholds": case.thresholds.model_dump(), "config_hash": None,
+             "setup_s": 0.0}
+    try:
+        from oceanwarp.config import config_hash
+
+        entry["config_hash"] = config_hash(case.cfg)
+        _clear_artefacts(Path(job.out_dir) / case.name)
+        from oceanwarp.pipeline import FrameRenderer
+
+        fr = FrameRenderer(case.cfg, device=job.device, threads=job.threads)
+        entry["setup_s"] = time.perf_counter() - t0
+        for frame in case.frames:
+            entry["frames"].append(_run_frame(job, fr, frame, entry["config_hash"]))
+    except Exception as e:  # one broken case must not stop the others
+        entry["status"] = ERROR
+        entry["error"] = f"{type(e).__name__}: {e}"
+        entry["traceback"] = traceback.format_exc()
+    else:
+        entry["status"] = max((f["status"] for f in entry["frames"]), key=_RANK.get,
+                              default=PASS)
+    entry["wall_s"] = time.perf_counter() - t0
+    return entry
+
+
+def _run_frame(job: Job, fr, frame: int, chash: str) -> dict:
+    import numpy as np
+
+    from oceanwarp.io import images
+    from oceanwarp.regress import compare as cmp
+
+    case, thr = job.case, job.case.thresholds
+    t0 = time.perf_counter()
+    linear = fr.linear(frame)
+    display = fr.display(linear)
+    t1 = time.perf_counter()
+    # The new frame is kept (and blessed) at GOLDEN_BITS; it is compared at the golden's
+    # own depth, so that goldens of another depth still compare fairly.
+    codes = images.encode_display(np.nan_to_num(display, nan=0.0), GOLDEN_BITS)
+    rec = {"frame": frame, "time": float(case.cfg.frame_time(frame)), "status": PASS,
+           "bits": GOLDEN_BITS, "sha256": pixel_hash(codes), "golden_sha256": None,
+           "failures": [], "metrics": {}, "worst": None, "notes": [], "files": {}}
+    files = {k: artefact_file(job.out_dir, case.name, frame, k) for k in ARTEFACTS}
+    meta = {"case": case.name, "frame": frame, "config_hash": chash}
+    images.write_png(files["new"], codes / float((1 << GOLDEN_BITS) - 1), bits=GOLDEN_BITS,
+                     metadata=meta)
+    rec["files"]["new"] = _rel(files["new"], job.out_dir)
+
+    gpath = golden_file(job.golden_dir, case.name, frame)
+    golden = None
+    if gpath.is_file():
+        try:
+            gcodes = images.read_png_codes(gpath)
+        except OSError as e:
+            rec["status"] = FAIL
+            rec["failures"].append({"rule": "golden", "value": 0.0, "limit": 0.0,
+                                    "hard": True, "message": f"golden: cannot read {gpath}: {e}"})
+        else:
+            gcodes = gcodes[..., :3]
+            rec["golden_sha256"] = pixel_hash(gcodes)
+            gbits = 16 if gcodes.dtype == np.uint16 else 8
+            rec["golden_bits"] = gbits
+            golden = (gcodes / float((1 << gbits) - 1)).astype(np.float32)
+            known = job.manifest.get("frames", {}).get(f"{frame:04d}")
+            if known is None:
+                rec["notes"].append(f"{gpath} is not in the golden manifest")
+            elif known.get("sha256") != rec["golden_sha256"]:
+                rec["notes"].append(f"{gpath} does not match its manifest hash "
+                                    "(changed outside oceanwarp bless?)")
+            elif known.get("device") not in (None, job.device):
+                rec["notes"].append(f"this golden was rendered on {known['device']}, this "
+                                    f"run is on {job.device}: expect last-bit differences")
+            elif known.get("config_hash") not in (None, chash):
+                rec["notes"].append(f"the case config changed since this golden was "
+                                    f"blessed (config hash {known.get('config_hash')} -> "
+                                    f"{chash})")
+    t2 = time.perf_counter()
+    if golden is not None:
+        new = cmp.quantize(display, rec["golden_bits"])
+        c = cmp.compare(golden, new, thr, linear=linear, display=display)
+        t3 = time.perf_counter()
+        rec.update(c.to_dict())
+        del rec["ok"]
+        rec["status"] = PASS if c.ok else FAIL
+        shutil.copyfile(gpath, files["golden"])
+        images.write_png(files["diff"], cmp.diff_image(c.diff), bits=8)
+        images.write_png(files["ssim"], cmp.ssim_heatmap(c.ssim_map, thr.ssim_floor), bits=8)
+        for k in ("golden", "diff", "ssim"):
+            rec["files"][k] = _rel(files[k], job.out_dir)
+    else:
+        t3 = t2
+        if not rec["failures"]:
+            rec["status"] = NEW
+            rec["notes"].append(f"no golden at {gpath}")
+        for name, a in (("linear", linear), ("display", display)):
+            bad = cmp.nonfinite(name, a)
+            if bad is not None:
+                rec["status"] = FAIL
+                rec["failures"].append(bad.to_dict())
+                break
+    rec["render_s"] = t1 - t0
+    rec["compare_s"] = t3 - t2
+    rec["write_s"] = time.perf_counter() - t3 + (t2 - t1)
+    return rec
+
+
+def _rel(p: Path, root: Path) -> str:
+    return Path(os.path.relpath(p, root)).as_posix()
+
+
+def _clear_artefacts(case_out: Path) -> None:
+    """Remove the artefacts of a previous run of this case (and nothing else)."""
+    if not case_out.is_dir():
+        return
+    for p in case_out.iterdir():
+        if _ARTEFACT_RE.match(p.name) and p.is_file():
+            p.unlink()
+
+
+def _check_folders(golden_dir: Path, out_dir: Path, cases: list[Case]) -> None:
+    g = golden_dir.resolve()
+    o = out_dir.resolve()
+    if o == g or g in o.parents:
+        raise SuiteError(f"--out {out_dir} is inside the golden folder {golden_dir}: "
+                         "regress never writes goldens (use oceanwarp bless)")
+    for c in cases:
+        co = (o / c.name).resolve()
+        if co == g or co in g.parents:
+            raise SuiteError(f"case {c.name!r} would write its artefacts over the golden "
+                             f"folder {golden_dir}; choose another --out")
+
+
+def run(cases: list[Case], golden_dir: str | Path = DEFAULT_GOLDEN,
+        out_dir: str | Path = DEFAULT_OUT, jobs: int = 1, device: str = "cpu",
+        executor: str = "thread", log=None, flags: dict | None = None) -> dict:
+    """Run cases (in parallel with `jobs` > 1) and write the reports; returns results.
+
+    `log(entry)` is called with each case's results entry as soon as it is done.
+    `flags` are the non-default command-line folders ({"golden": ..., "out": ...,
+    "cases_dir": ...}) repeated in the rerun and bless commands that reports print.
+    """
+    from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
+
+    golden_dir, out_dir = Path(golden_dir), Path(out_dir)
+    _check_folders(golden_dir, out_dir, cases)
+    manifest = read_manifest(golden_dir)
+    jobs = max(1, min(int(jobs), len(cases) or 1))
+    threads = None if jobs == 1 else max(1, (os.cpu_count() or 1) // jobs)
+    work = [Job(c, golden_dir, out_dir, device, threads,
+                manifest["cases"].get(c.name, {})) for c in cases]
+    t0 = time.perf_counter()
+    entries: dict[str, dict] = {}
+    if jobs == 1:
+        for j in work:
+            entries[j.case.name] = e = run_case(j)
+            if log:
+                log(e)
+    else:
+        if executor == "process":
+            import multiprocessing as mp
+
+            pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"))
+        else:
+            pool = ThreadPoolExecutor(jobs)
+        with pool:
+            futures = {pool.submit(run_case, j): j for j in work}
+            for fut in as_completed(futures):
+                e = fut.result()
+                entries[e["name"]] = e
+                if log:
+                    log(e)
+    results = {
+        "schema": RESULTS_SCHEMA,
+        "tool": "oceanwarp regress",
+        "created": _now(),
+        "golden_dir": str(golden_dir.resolve()),
+        "out_dir": str(out_dir.resolve()),
+        "golden_bits": GOLDEN_BITS,
+        "flags": {k: str(v) for k, v in (flags or {}).items() if v is not None},
+        "environment": environment(device),
+        "jobs": jobs,
+        "executor": executor if jobs > 1 else "serial",
+        "wall_s": time.perf_counter() - t0,
+        "cases": [entries[c.name] for c in cases],
+    }
+    results["status"] = overall_status(results)
+    results["counts"] = counts(results)
+    from oceanwarp.regress import report
+
+    report.write_all(results, out_dir)
+    return results
+
+
+def overall_status(results: dict) -> str:
+    return max((c["status"] for c in results["cases"]), key=_RANK.get, default=PASS)
+
+
+def counts(results: dict) -> dict:
+    n = {PASS: 0, FAIL: 0, NEW: 0, "frames": 0, "cases": len(results["cases"]),
+         "error_cases": 0}
+    for c in results["cases"]:
+        n["error_cases"] += c["status"] == ERROR
+        for f in c["frames"]:
+            n[f["status"]] += 1
+            n["frames"] += 1
+    return n
+
+
+def exit_code(results: dict) -> int:
+    """0 all passed, 1 a regression or an error, 3 goldens missing (nothing failed)."""
+    s = overall_status(results)
+    return {PASS: 0, NEW: 3, FAIL: 1, ERROR: 1}[s]
+
+
+# --------------------------------------------------------------------------- blessing
+
+
+@dataclass
+class Blessed:
+    case: str
+    frame: int
+    was: str  # the frame's status in the reviewed run
+    golden: Path
+
+
+def read_results(out_dir: str | Path) -> dict:
+    p = Path(out_dir) / RESULTS
+    if not p.is_file():
+        raise SuiteError(f"{p}: no regress results here; run `oceanwarp regress` first "
+                         "(bless accepts only frames that a regress run wrote)", 3)
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, ValueError) as e:
+        raise SuiteError(f"{p}: cannot read regress results: {e}", 1) from None
+    if data.get("schema") != RESULTS_SCHEMA or "cases" not in data:
+        raise SuiteError(f"{p}: not oceanwarp regress results of schema "
+                         f"{RESULTS_SCHEMA}", 2)
+    return data
+
+
+def bless(out_dir: str | Path, cases: list[str] | None, message: str,
+          frames=None, all_frames: bool = False, golden_dir: str | Path | None = None
+          ) -> list[Blessed]:
+    """Copy reviewed frames of the last regress run in `out_dir` into the goldens.
+
+    `cases` are names or globs (None: every case of the run); `frames` an iterable of
+    frame numbers (None: all frames of the run). Only failing and new frames are
+    copied unless `all_frames`. Every chosen frame is checked (its file still holds
+    the pixels that were reviewed, and it has no NaN/Inf) before any golden changes.
+    """
+    if not message or not message.strip():
+        raise SuiteError("bless needs a message: -m \"why these frames are right\"")
+    out_dir = Path(out_dir)
+    results = read_results(out_dir)
+    golden_dir = Path(golden_dir) if golden_dir is not None else Path(results["golden_dir"])
+    by_name = {c["name"]: c for c in results["cases"]}
+    if cases is None:
+        chosen = list(by_name.values())
+    else:
+        chosen = []
+        for sel in cases:
+            hits = ([c for n, c in by_name.items() if n == sel]
+                    or [c for n, c in by_name.items() if fnmatch.fnmatchcase(n, sel)])
+            if not hits and _is_path(sel):
+                hits = [c for c in by_name.values() if c["name"] == Path(sel).stem]
+            if not hits:
+                raise SuiteError(
+                    f"case {sel!r} is not in the last regress run ({out_dir / RESULTS}: "
+                    f"{', '.join(by_name) or 'no cases'}); run `oceanwarp regress {sel}` "
+                    "first", 3)
+            chosen += [c for c in hits if c not in chosen]
+    wanted = set(frames) if frames is not None else None
+    todo: list[tuple[dict, dict]] = []
+    for c in chosen:
+        if c["status"] == ERROR:
+            raise SuiteError(f"{c['name']}: the last run could not render this case "
+                             f"({c['error']}); nothing to bless", 1)
+        have = {f["frame"]: f for f in c["frames"]}
+        if wanted is not None:
+            missing = sorted(wanted - set(have))
+            if missing:
+                raise SuiteError(
+                    f"{c['name']}: frame(s) {', '.join(map(str, missing))} were not "
+                    f"rendered in the last run; run `oceanwarp regress {c['name']} "
+                    f"--frames ...` first", 3)
+        for f in have.values():
+            if wanted is not None and f["frame"] not in wanted:
+                continue
+            if all_frames or f["status"] in (FAIL, NEW):
+                todo.append((c, f))
+    _check_blessable(todo, out_dir)
+    done = []
+    env = results.get("environment", {})
+    manifest = read_manifest(golden_dir)
+    stamp = _now()
+    for c, f in todo:
+        src = out_dir / f["files"]["new"]
+        dst = golden_file(golden_dir, c["name"], f["frame"])
+        from oceanwarp.io.images import atomic_path
+
+        with atomic_path(dst) as tmp:
+            shutil.copyfile(src, tmp)
+        m = manifest["cases"].setdefault(c["name"], {"frames": {}})
+        m["config"] = c["config"]
+        m.setdefault("frames", {})[f"{f['frame']:04d}"] = {
+            "sha256": f["sha256"], "bits": f.get("bits", GOLDEN_BITS),
+            "config_hash": c["config_hash"], "time": f["time"],
+            "oceanwarp": env.get("oceanwarp"), "warp": env.get("warp"),
+            "cpu": env.get("cpu"), "device": env.get("device"),
+            "platform": env.get("platform"), "rendered": results.get("created"),
+            "date": stamp, "message": message.strip(), "was": f["status"],
+        }
+        done.append(Blessed(c["name"], f["frame"], f["status"], dst))
+    if done:
+        manifest["schema"] = MANIFEST_SCHEMA
+        manifest["cases"] = dict(sorted(manifest["cases"].items()))
+        for m in manifest["cases"].values():
+            m["frames"] = dict(sorted(m["frames"].items()))
+        _write_json(golden_dir / MANIFEST, manifest)
+    return done
+
+
+def _check_blessable(todo: list[tuple[dict, dict]], out_dir: Path) -> None:
+    from oceanwarp.io.images import read_png_codes
+
+    problems = []
+    for c, f in todo:
+        name = f"{c['name']} frame {f['frame']}"
+        if any(x["rule"] == "finite" for x in f["failures"]):
+            problems.append(f"{name} has NaN/Inf pixels and cannot become a golden")
+            continue
+        src = out_dir / f["files"]["new"]
+        try:
+            h = pixel_hash(read_png_codes(src))
+        except OSError as e:
+            problems.append(f"{name}: cannot read {src}: {e}")
+            continue
+        if h != f["sha256"]:
+            problems.append(f"{name}: {src} changed since it was reviewed (hash mismatch); "
+                            "run oceanwarp regress again")
+    if problems:
+        raise SuiteError("refusing to bless: " + "; ".join(problems), 1)

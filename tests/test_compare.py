@@ -1,0 +1,268 @@
+"""Self-test of the frame comparator on a synthetic render-like image.
+
+The comparator must fail on each defect a renderer bug produces (NaN, a small hole,
+a 1 px shift, a broken border, a hue shift, frames out of order) with the default
+thresholds, and pass an identical copy.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from oceanwarp.regress import compare
+from oceanwarp.schema import Regress
+
+W, H = 256, 144
+FPS = 24.0
+HORIZON = int(0.38 * H)
+
+
+def scene(t: float = 0.0, seed: int = 3) -> np.ndarray:
+    """A gradient sky over a sea of moving dispersive waves seen in perspective."""
+    y, x = np.mgrid[0:H, 0:W].astype(np.float64)
+    sky_t = np.clip(y / HORIZON, 0.0, 1.0)[..., None]
+    sky = (1 - sky_t) * np.array([0.30, 0.50, 0.85]) + sky_t * np.array([0.75, 0.85, 0.95])
+    rng = np.random.default_rng(seed)
+    z = 40.0 * H / np.maximum(y - HORIZON, 1.0)  # distance of the sea seen at row y [m]
+    u = (x - W / 2) / W * z
+    height = np.zeros_like(x)
+    for i in range(12):
+        k = 0.3 * 1.6**i  # wavenumber [rad/m]
+        a, phase = rng.uniform(0, 2 * np.pi, 2)
+        omega = np.sqrt(9.81 * k)  # deep-water dispersion [rad/s]
+        height += np.sin(k * (np.cos(a) * u + np.sin(a) * z) - omega * t + phase) / (1 + i)
+    shade = (0.5 + 0.5 * np.tanh(0.8 * height))[..., None]
+    sea = (1 - shade) * np.array([0.02, 0.12, 0.20]) + shade * np.array([0.15, 0.38, 0.50])
+    fade = np.clip((y - HORIZON) / 8.0, 0.0, 1.0)[..., None]
+    sea = fade * sea + (1 - fade) * np.array([0.60, 0.72, 0.80])
+    img = np.where((y >= HORIZON)[..., None], sea, sky)
+    return compare.quantize(img.astype(np.float32))
+
+
+def rotate_hue(img: np.ndarray, degrees: float) -> np.ndarray:
+    """Rotate colours about the grey axis (Rodrigues), keeping luma roughly fixed."""
+    k = np.ones(3) / np.sqrt(3.0)
+    a = np.radians(degrees)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    r = np.eye(3) * np.cos(a) + np.sin(a) * kx + (1 - np.cos(a)) * np.outer(k, k)
+    return compare.quantize(np.clip(img @ r.T, 0.0, 1.0).astype(np.float32))
+
+
+@pytest.fixture(scope="module")
+def golden():
+    return scene()
+
+
+@pytest.fixture(scope="module")
+def thr():
+    return Regress()
+
+
+def rules(c: compare.Comparison) -> set[str]:
+    return {f.rule for f in c.failures}
+
+
+def test_identical_copy_passes_with_perfect_scores(golden, thr):
+    c = compare.compare(golden, golden.copy(), thr)
+    assert c.ok, [f.message for f in c.failures]
+    assert c.metrics["ssim_mean"] == pytest.approx(1.0, abs=1e-6)
+    assert c.metrics["abs_max"] == 0.0
+    assert c.metrics["ssim_bad_fraction"] == 0.0
+
+
+def test_ssim_uses_wang_et_al_parameters(golden):
+    """Our SSIM is skimage's with Gaussian sigma 1.5, population covariance, range 1."""
+    from skimage.metrics import structural_similarity
+
+    new = rotate_hue(golden, 3.0)
+    new[60:80, 100:140] = 0.2
+    score, smap = compare.ssim(golden, new)
+    ref, ref_map = structural_similarity(golden, new, data_range=1.0, channel_axis=-1,
+                                         gaussian_weights=True, sigma=1.5,
+                                         use_sample_covariance=False, full=True)
+    assert score == pytest.approx(float(ref), abs=1e-7)
+    np.testing.assert_allclose(smap, ref_map.mean(axis=2), atol=1e-6)
+    default = structural_similarity(golden, new, data_range=1.0, channel_axis=-1)
+    assert abs(default - score) > 1e-4  # the 7x7 uniform default is a different metric
+
+
+@pytest.mark.parametrize("where", ["display", "linear", "inf"])
+def test_nan_or_inf_fails_hard(golden, thr, where):
+    new = golden.copy()
+    linear = golden.copy()
+    if where == "display":
+        new[70, 100, 1] = np.nan
+    elif where == "linear":
+        linear[70, 100, 1] = np.nan  # hidden by a tonemap that clamps: still a failure
+    else:
+        linear[3, 5, 0] = np.inf
+    c = compare.compare(golden, new, thr, linear=linear, display=new)
+    assert not c.ok and c.hard
+    assert "finite" in rules(c)
+    assert "(100, 70)" in c.failures[0].message or "(5, 3)" in c.failures[0].message
+    # the trap this avoids: skimage's score is NaN and NaN < limit is False
+    if where == "display":
+        from skimage.metrics import structural_similarity
+
+        s = structural_similarity(golden, new, data_range=1.0, channel_axis=-1)
+        assert np.isnan(s) and not (s < thr.ssim_mean)
+
+
+@pytest.mark.parametrize("y0", [100, 40], ids=["sea", "sky"])
+def test_4x4_hole_fails(golden, thr, y0):
+    new = golden.copy()
+    new[y0:y0 + 4, 120:124] = 0.0
+    c = compare.compare(golden, new, thr)
+    assert not c.ok
+    assert "ssim_bad_fraction" in rules(c)
+    assert 120 <= c.worst.x < 124 and y0 <= c.worst.y < y0 + 4
+    assert c.worst.new == (0.0, 0.0, 0.0)
+
+
+def test_hole_hides_in_the_mean_but_not_in_the_map(golden, thr):
+    new = golden.copy()
+    new[100:104, 120:124] = 0.0
+    c = compare.compare(golden, new, thr)
+    assert c.metrics["ssim_mean"] > 0.99  # why the map rule exists
+    assert c.metrics["ssim_bad_fraction"] > thr.ssim_bad_fraction
+
+
+@pytest.mark.parametrize("axis", [0, 1], ids=["down", "right"])
+def test_one_pixel_shift_fails(golden, thr, axis):
+    c = compare.compare(golden, np.roll(golden, 1, axis=axis), thr)
+    assert not c.ok
+    assert {"ssim_mean", "ssim_bad_fraction"} & rules(c)
+
+
+@pytest.mark.parametrize("kind", ["black", "noise", "smeared"])
+def test_corrupted_3px_border_fails(golden, thr, kind):
+    new = golden.copy()
+    border = np.zeros((H, W), bool)
+    border[:3] = border[-3:] = True
+    border[:, :3] = border[:, -3:] = True
+    if kind == "black":
+        new[border] = 0.0
+    elif kind == "noise":
+        rng = np.random.default_rng(1)
+        new[border] = compare.quantize(rng.random((int(border.sum()), 3)).astype(np.float32))
+    else:  # edge pixels repeated inward, as a clamp-to-edge bug would do
+        new[:3] = new[3]
+        new[-3:] = new[-4]
+        new[:, :3] = new[:, 3:4]
+        new[:, -3:] = new[:, -4:-3]
+    c = compare.compare(golden, new, thr)
+    assert not c.ok
+    assert "ssim_bad_fraction" in rules(c) or "abs_fail_fraction" in rules(c)
+
+
+@pytest.mark.parametrize("degrees", [10.0, -10.0])
+def test_hue_rotation_fails(golden, thr, degrees):
+    new = rotate_hue(golden, degrees)
+    c = compare.compare(golden, new, thr)
+    assert c.metrics["ssim_bad_fraction"] == 0.0  # per-channel SSIM maps barely see it
+    assert not c.ok
+    assert "abs_fail_fraction" in rules(c)
+
+
+def test_red_blue_swap_fails(golden, thr):
+    new = golden.copy()
+    new[..., 0] = 0.9 * golden[..., 0] + 0.1 * golden[..., 2]
+    new[..., 2] = 0.9 * golden[..., 2] + 0.1 * golden[..., 0]
+    c = compare.compare(golden, compare.quantize(new), thr)
+    assert not c.ok
+    assert "abs_fail_fraction" in rules(c)
+
+
+def test_swapped_frame_order_fails():
+    thr = Regress()
+    seq = [scene(i / FPS) for i in range(6)]
+    assert all(c.ok for c in compare.compare_sequence(seq, [s.copy() for s in seq], thr))
+    swapped = list(seq)
+    swapped[2], swapped[3] = swapped[3], swapped[2]
+    res = compare.compare_sequence(seq, swapped, thr)
+    assert [c.ok for c in res] == [True, True, False, False, True, True]
+
+
+def test_sequence_length_mismatch_is_an_error(golden, thr):
+    with pytest.raises(ValueError, match="lengths differ"):
+        compare.compare_sequence([golden, golden], [golden], thr)
+
+
+def test_shape_mismatch_fails_hard(golden, thr):
+    c = compare.compare(golden, golden[:, :-1], thr)
+    assert not c.ok and c.hard and rules(c) == {"shape"}
+    assert "144 x 255 x 3" in c.failures[0].message
+
+
+def test_tiny_frame_is_refused(thr):
+    a = np.zeros((8, 8, 3), np.float32)
+    c = compare.compare(a, a, thr)
+    assert rules(c) == {"shape"}
+
+
+def test_large_single_pixel_difference_fails_hard(golden, thr):
+    new = golden.copy()
+    new[50, 60] = 1.0 - golden[50, 60]
+    c = compare.compare(golden, new, thr)
+    assert "abs_hard" in rules(c)
+    assert (c.worst.x, c.worst.y) == (60, 50)
+
+
+LENIENT = dict(ssim_mean=0.0, ssim_bad_fraction=1.0, abs_fail_fraction=1.0, abs_hard=1.0)
+
+
+@pytest.mark.parametrize("rule,defect", [
+    ("ssim_mean", "shift"), ("ssim_bad_fraction", "hole"), ("abs_fail_fraction", "hue"),
+    ("abs_hard", "pixel")])
+def test_each_rule_alone_catches_its_defect_and_honours_its_limit(golden, rule, defect):
+    """With every other rule off, the default limit of `rule` fails the defect and a
+    looser limit passes it: each rule works, and reads its own threshold."""
+    new = golden.copy()
+    if defect == "shift":
+        new = np.roll(golden, 1, axis=1)
+    elif defect == "hole":
+        new[100:104, 120:124] = 0.0
+    elif defect == "hue":
+        new = rotate_hue(golden, 10.0)
+    else:
+        new[50, 60] = 1.0 - golden[50, 60]
+    only = {k: v for k, v in LENIENT.items() if k != rule}
+    c = compare.compare(golden, new, Regress(**only))
+    assert rules(c) == {rule}
+    loose = {"ssim_mean": 0.0, "ssim_bad_fraction": 1.0, "abs_fail_fraction": 1.0,
+             "abs_hard": 1.0}[rule]
+    assert compare.compare(golden, new, Regress(**only, **{rule: loose})).ok
+
+
+def test_results_are_json_ready(golden, thr):
+    c = compare.compare(golden, np.roll(golden, 1, axis=1), thr)
+    d = c.to_dict()
+    text = json.dumps(d, allow_nan=False)
+    assert all(type(v) is float for v in d["metrics"].values())
+    assert json.loads(text)["failures"][0]["rule"] in {"ssim_mean", "ssim_bad_fraction"}
+
+
+def test_artefact_images_are_displayable(golden, thr):
+    new = golden.copy()
+    new[100:104, 120:124] = 0.0
+    c = compare.compare(golden, new, thr)
+    d = compare.diff_image(c.diff)
+    s = compare.ssim_heatmap(c.ssim_map, thr.ssim_floor)
+    for img in (d, s):
+        assert img.shape == (H, W, 3) and img.dtype == np.float32
+        assert np.isfinite(img).all() and img.min() >= 0.0 and img.max() <= 1.0
+    assert d[101, 121].max() == 1.0 and d[10, 10].max() == 0.0
+    assert tuple(s[101, 121]) == (0.0, 1.0, 1.0)  # below the floor: cyan
+    assert s[10, 10].max() < 0.05
+
+
+def test_quantize_matches_png_codes():
+    from oceanwarp.io.images import encode_display
+
+    rng = np.random.default_rng(5)
+    d = (rng.random((20, 30, 3)) * 1.2 - 0.1).astype(np.float32)
+    q = compare.quantize(d, 8)
+    np.testing.assert_array_equal(np.rint(q * 255).astype(np.uint8), encode_display(d, 8))
