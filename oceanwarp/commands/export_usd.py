@@ -1,0 +1,94 @@
+"""`oceanwarp export-usd CONFIG -o FILE.usd|.usdc|.usda [--frames A:B] [--grid N] ...`.
+
+Writes the animated ocean surface as a USD mesh for DCC tools: one file, or with
+`--clips` a small root layer plus one clip layer per frame in ``FILE.clips/`` (memory
+bounded for any number of frames). See `oceanwarp.io.usd` for the stage layout.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from oceanwarp import cli
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be at least 2, got {value}")
+    return value
+
+
+def _length(text: str) -> float:
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a length in metres, got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive length, got {text!r}")
+    return value
+
+
+def setup(p) -> None:
+    cli.add_config_args(p)
+    p.add_argument("-o", "--output", required=True, metavar="FILE.usd",
+                   help="output file: .usd or .usdc (binary) or .usda (text)")
+    cli.add_frames_arg(p)
+    p.add_argument("--grid", type=_positive_int, metavar="N",
+                   help="mesh vertices per side (default: ocean.resolution)")
+    p.add_argument("--extent", type=_length, nargs=2, metavar=("X", "Z"),
+                   help="meshed area in metres, centred on the origin "
+                        "(default: one patch, ocean.patch_size square)")
+    p.add_argument("--up-axis", choices=("Y", "Z"), default="Y", type=str.upper,
+                   help="stage up axis; Z rotates the geometry (x, y, z) -> (x, -z, y) "
+                        "for Z-up tools (default: Y)")
+    p.add_argument("--clips", action="store_true",
+                   help="write value clips: FILE.clips/ with one layer per frame, and "
+                        "FILE as a small root layer (bounded memory for long sequences)")
+    p.add_argument("--clip-frames", type=int, default=1, metavar="N",
+                   help="with --clips: frames per clip layer (default: 1)")
+    cli.add_device_arg(p)
+    p.add_argument("--threads", type=int, metavar="N",
+                   help="CPU threads of the simulation and the mesh sampling (default: all cores)")
+
+
+def run(args, console: cli.Console) -> int:
+    cfg = cli.load_config(args.config, args.overrides)
+    frames = cli.frame_range(args, cfg)
+    out = Path(args.output)
+    if out.suffix.lower() not in (".usd", ".usdc", ".usda"):
+        raise cli.CommandError(f"-o {out}: the output must end in .usd, .usdc or .usda")
+    if args.clip_frames < 1:
+        raise cli.CommandError(f"--clip-frames: must be >= 1, got {args.clip_frames}")
+    if args.clip_frames != 1 and not args.clips:
+        raise cli.CommandError("--clip-frames needs --clips")
+    from oceanwarp import warp_runtime
+
+    try:
+        warp_runtime.check_device(args.device)
+    except ValueError as e:
+        raise cli.CommandError(str(e)) from None
+    from oceanwarp.io import usd
+
+    options = usd.ExportOptions.from_config(
+        cfg, grid=args.grid, extent=tuple(args.extent) if args.extent else None,
+        up_axis=args.up_axis, clips=args.clips, clip_frames=args.clip_frames)
+    try:
+        options.check()
+    except ValueError as e:
+        raise cli.CommandError(str(e)) from None
+    result = usd.export_usd(cfg, out, frames, options, device=args.device,
+                            threads=args.threads, verbosity=args.verbosity)
+    mb = result.bytes / 1e6
+    layout = f" + {usd.clip_folder(out).name}/" if args.clips else ""
+    console.info(f"wrote {out}{layout}: {result.frames} frame(s), {options.grid}x{options.grid} "
+                 f"vertices, {mb:.1f} MB in {result.seconds:.1f} s")
+    return cli.EXIT_OK

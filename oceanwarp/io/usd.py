@@ -1,0 +1,433 @@
+"""USD export of the animated ocean mesh, for DCC tools (the only module importing pxr).
+
+One stage, Y up (or Z up) in metres, time codes = frame numbers at `animation.fps`:
+
+    /Ocean                       Xform, kind = component, the defaultPrim
+        Geom/OceanSurface        Mesh: quads, subdivisionScheme none, rightHanded
+        Looks/Water              Material: UsdPreviewSurface (water.ior, water.roughness)
+
+The mesh topology, `primvars:st` (texCoord2f[], vertex) and a constant displayColor
+are default values; `points`, `normals` (vertex), `extent`, `velocities` [m/s] and
+`primvars:foam` (float, vertex) are time-sampled at every exported frame.
+
+Two layouts:
+
+- single file (`.usd`, `.usdc` or `.usda`): frames are computed one at a time and
+  authored into one stage; the layer holds every sample until the final Save.
+- value clips (``clips=True``): beside ``NAME.usd`` a folder ``NAME.clips/`` holds
+  ``topology.usdc`` (everything that is not time-sampled), one ``frame.####.usdc`` per
+  frame (or per chunk of ``clip_frames`` frames, each layer with its own start/end time
+  codes), and ``manifest.usda``; ``NAME.usd`` itself is a small root layer that
+  sublayers the topology and points the mesh at the clips (`Usd.ClipsAPI`). Memory is
+  then bounded by one chunk, whatever the number of frames.
+
+Writes are atomic: a single file is written under a temporary name beside the target
+and renamed; clips are written into a temporary folder that replaces ``NAME.clips/``
+when complete, and the root layer is written last, under a temporary name, then
+renamed. An interrupted export never leaves a file under the final name that looks
+complete (an older export it replaces is removed only once the new one is complete).
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+try:
+    from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdShade, Vt
+except ImportError as e:  # pragma: no cover - usd-core is a dependency
+    raise ImportError("USD export needs usd-core: pip install usd-core") from e
+
+from oceanwarp import __version__
+from oceanwarp.frames import frame_name
+from oceanwarp.io.images import atomic_path
+
+ROOT_PATH = "/Ocean"
+GEOM_PATH = "/Ocean/Geom"
+MESH_PATH = "/Ocean/Geom/OceanSurface"
+LOOKS_PATH = "/Ocean/Looks"
+MATERIAL_PATH = "/Ocean/Looks/Water"
+SHADER_PATH = "/Ocean/Looks/Water/PreviewSurface"
+
+EXTENSIONS = (".usd", ".usdc", ".usda")
+"""Output formats: .usd and .usdc are binary (crate), .usda is text (~3x larger)."""
+
+VELOCITY_DT = 1.0 / 256.0
+"""Half-step [s] of the central difference that gives `velocities`: small against the
+period of the shortest simulated waves (~0.2 s), large against the float32 resolution
+of the simulation time."""
+
+OPACITY = 1.0
+"""UsdPreviewSurface opacity [1]: the open ocean reads as opaque; below 1 a DCC viewport
+blends the mesh like glass, which deep water is not."""
+
+CLIP_FOLDER_SUFFIX = ".clips"
+TOPOLOGY_NAME = "topology.usdc"
+MANIFEST_NAME = "manifest.usda"
+CLIP_STEM = "frame"
+
+
+class UsdExportError(OSError):
+    """The export could not be written; the message names the path."""
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """What to export; `from_config` fills the defaults from a config."""
+
+    grid: int
+    """Vertices per side of the mesh [1]."""
+    extent: tuple[float, float]
+    """Side lengths (X, Z) of the meshed rectangle, centred on the origin [m]."""
+    up_axis: str = "Y"
+    """Stage up axis, "Y" or "Z" (Z: the geometry is rotated (x, y, z) -> (x, -z, y))."""
+    clips: bool = False
+    """Write value clips (bounded memory) instead of one file."""
+    clip_frames: int = 1
+    """Frames per clip layer when `clips` [1]."""
+    velocity_dt: float = VELOCITY_DT
+    """Half-step of the velocity central difference [s]."""
+
+    @classmethod
+    def from_config(cls, cfg, grid: int | None = None,
+                    extent: tuple[float, float] | None = None, **kw) -> ExportOptions:
+        size = float(cfg.ocean.patch_size)
+        return cls(grid=int(grid if grid is not None else cfg.ocean.resolution),
+                   extent=tuple(float(e) for e in (extent or (size, size))), **kw)
+
+    def check(self) -> None:
+        if self.grid < 2:
+            raise ValueError(f"grid: need at least 2 vertices per side, got {self.grid}")
+        if len(self.extent) != 2 or not all(e > 0 and np.isfinite(e) for e in self.extent):
+            raise ValueError(f"extent: need two positive lengths, got {self.extent}")
+        if self.up_axis not in ("Y", "Z"):
+            raise ValueError(f"up axis must be Y or Z, got {self.up_axis!r}")
+        if self.clip_frames < 1:
+            raise ValueError(f"clip frames must be >= 1, got {self.clip_frames}")
+        if not self.velocity_dt > 0:
+            raise ValueError(f"velocity dt must be > 0, got {self.velocity_dt}")
+
+
+@dataclass
+class ExportResult:
+    path: Path
+    """The root layer (the file to open)."""
+    frames: int
+    vertices: int
+    files: list[Path] = field(default_factory=list)
+    """Every file written, the root layer last."""
+    seconds: float = 0.0
+    """Wall time of the export [s]."""
+    setup_seconds: float = 0.0
+    """Of which setting up the ocean and the grid (spectrum, allocations) [s]."""
+
+    @property
+    def bytes(self) -> int:
+        return sum(p.stat().st_size for p in self.files)
+
+
+# ----------------------------------------------------------------------------- frames
+
+
+@dataclass
+class FrameSample:
+    """Everything time-sampled for one frame, in stage coordinates (float32 numpy)."""
+
+    frame: int
+    points: np.ndarray  # (V, 3) [m]
+    normals: np.ndarray  # (V, 3) unit
+    velocities: np.ndarray  # (V, 3) [m/s]
+    foam: np.ndarray  # (V,) coverage in [0, 1]
+    extent: np.ndarray  # (2, 3): min and max corner of the points [m]
+
+
+class FrameSource:
+    """The ocean sampled on the mesh grid, one frame at a time (all on one device).
+
+    `ocean` is anything with ``frame(t) -> OceanFrame`` (default: `make_ocean(cfg)`).
+    """
+
+    def __init__(self, cfg, options: ExportOptions, device: str = "cpu",
+                 threads: int | None = None, ocean=None):
+        from oceanwarp.io import usd_sampling
+        from oceanwarp.warp_runtime import init
+
+        init()
+        if ocean is None:
+            from oceanwarp.ocean.simulate import make_ocean
+
+            ocean = make_ocean(cfg, device=device, threads=threads)
+        self.cfg = cfg
+        self.ocean = ocean
+        self.options = options
+        basis = usd_sampling.Z_UP if options.up_axis == "Z" else usd_sampling.Y_UP
+        self.grid = usd_sampling.GridSampler(options.grid, options.extent, basis, device,
+                                             threads=threads)
+        try:
+            self._history_flag = "history" in inspect.signature(ocean.frame).parameters
+        except (TypeError, ValueError):
+            self._history_flag = False
+
+    def _fields_at(self, t: float):
+        """A frame for its fields only (the foam history is skipped where supported)."""
+        if self._history_flag:
+            return self.ocean.frame(t, history=False)
+        return self.ocean.frame(t)
+
+    def sample(self, frame: int) -> FrameSample:
+        t = self.cfg.frame_time(frame)
+        dt = self.options.velocity_dt
+        # Each ocean.frame() may overwrite the previous frame's buffers: sample at once.
+        self.grid.hold_displacement(self._fields_at(t - dt))
+        velocities = self.grid.velocity_since_held(self._fields_at(t + dt), 2.0 * dt)
+        surface = self.grid.surface(self.ocean.frame(t))
+        points = surface.points
+        return FrameSample(frame=frame, points=points, normals=surface.normals,
+                           velocities=velocities, foam=surface.foam,
+                           extent=np.stack([points.min(axis=0), points.max(axis=0)]))
+
+
+# ----------------------------------------------------------------------------- authoring
+
+
+def _layer_metadata(layer: Sdf.Layer, cfg, start: float, end: float) -> None:
+    """Time rates and range on a layer (every layer of an export gets them: a sublayer or
+    clip whose timeCodesPerSecond differed from the root's would be rescaled)."""
+    fps = float(cfg.animation.fps)
+    layer.timeCodesPerSecond = fps
+    layer.framesPerSecond = fps
+    layer.startTimeCode = float(start)
+    layer.endTimeCode = float(end)
+
+
+def _stage_metadata(stage: Usd.Stage, cfg, options: ExportOptions, frames: list[int]) -> None:
+    from oceanwarp.config import config_hash
+
+    layer = stage.GetRootLayer()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z if options.up_axis == "Z"
+                           else UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.LinearUnits.meters)
+    _layer_metadata(layer, cfg, frames[0], frames[-1])
+    layer.defaultPrim = ROOT_PATH.lstrip("/")
+    layer.documentation = f"FFT ocean exported by oceanwarp {__version__} (export-usd)"
+    layer.customLayerData = {
+        "oceanwarp": {
+            "version": __version__,
+            "configHash": config_hash(cfg),
+            "seed": int(cfg.seed),
+            "grid": int(options.grid),
+            "extent": Gf.Vec2d(*options.extent),
+        }
+    }
+
+
+def _define_scene(stage: Usd.Stage, cfg, options: ExportOptions) -> UsdGeom.Mesh:
+    """The hierarchy, material and everything of the mesh that is not time-sampled."""
+    from oceanwarp.io.usd_sampling import grid_uvs, quad_topology
+
+    root = UsdGeom.Xform.Define(stage, ROOT_PATH)
+    Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
+    UsdGeom.Scope.Define(stage, GEOM_PATH)
+    UsdGeom.Scope.Define(stage, LOOKS_PATH)
+
+    water = cfg.water
+    color = Gf.Vec3f(*(float(c) for c in water.scatter_color))
+    material = UsdShade.Material.Define(stage, MATERIAL_PATH)
+    shader = UsdShade.Shader.Define(stage, SHADER_PATH)
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(color)
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(float(water.roughness))
+    shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
+    shader.CreateInput("ior", Sdf.ValueTypeNames.Float).Set(float(water.ior))
+    shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(OPACITY)
+    material.CreateSurfaceOutput().ConnectToSource(
+        shader.CreateOutput("surface", Sdf.ValueTypeNames.Token))
+
+    n = options.grid
+    counts, indices = quad_topology(n)
+    mesh = UsdGeom.Mesh.Define(stage, MESH_PATH)
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(indices))
+    mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([color]))
+    primvars = UsdGeom.PrimvarsAPI(mesh)
+    primvars.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                           UsdGeom.Tokens.vertex).Set(Vt.Vec2fArray.FromNumpy(grid_uvs(n)))
+    # Declared here (with their interpolation, which clips cannot carry), sampled later.
+    _sampled_attributes(mesh, declare=True)
+    UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
+    return mesh
+
+
+def _sampled_attributes(mesh: UsdGeom.Mesh, declare: bool = False):
+    """(points, normals, velocities, extent, foam) attributes of `mesh`, created if needed."""
+    points = mesh.CreatePointsAttr()
+    normals = mesh.CreateNormalsAttr()
+    velocities = mesh.CreateVelocitiesAttr()
+    extent = mesh.CreateExtentAttr()
+    foam = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("foam", Sdf.ValueTypeNames.FloatArray)
+    if declare:
+        mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+        foam.SetInterpolation(UsdGeom.Tokens.vertex)
+    return points, normals, velocities, extent, foam.GetAttr()
+
+
+def author_sample(attrs, sample: FrameSample) -> None:
+    """Write one frame's samples at time code = frame number."""
+    points, normals, velocities, extent, foam = attrs
+    t = Usd.TimeCode(float(sample.frame))
+    points.Set(Vt.Vec3fArray.FromNumpy(sample.points), t)
+    normals.Set(Vt.Vec3fArray.FromNumpy(sample.normals), t)
+    velocities.Set(Vt.Vec3fArray.FromNumpy(sample.velocities), t)
+    extent.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(sample.extent,
+                                                            dtype=np.float32)), t)
+    foam.Set(Vt.FloatArray.FromNumpy(sample.foam), t)
+
+
+def _save(layer: Sdf.Layer, path: Path) -> None:
+    if not layer.Save():
+        raise UsdExportError(f"{path}: cannot write the USD layer")
+
+
+def _umask() -> int:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except OSError:
+        pass
+    return 0o022
+
+
+def _publish_mode(path: Path) -> None:
+    """Give a temporary file or folder (created 0600 / 0700) the usual permissions."""
+    base = 0o777 if path.is_dir() else 0o666
+    os.chmod(path, base & ~_umask())
+
+
+# ----------------------------------------------------------------------------- writers
+
+
+def _write_single(path: Path, source: FrameSource, frames: list[int], cfg,
+                  options: ExportOptions, bar) -> list[Path]:
+    with atomic_path(path) as tmp:
+        stage = Usd.Stage.CreateNew(str(tmp))
+        _stage_metadata(stage, cfg, options, frames)
+        attrs = _sampled_attributes(_define_scene(stage, cfg, options))
+        for f in frames:
+            author_sample(attrs, source.sample(f))
+            bar.advance(f"frame {f}")
+        _save(stage.GetRootLayer(), path)
+        del attrs, stage
+        _publish_mode(tmp)
+    return [path]
+
+
+def clip_folder(path: str | Path) -> Path:
+    """The folder of the clip layers of root layer `path`: ``NAME.clips`` beside it."""
+    path = Path(path)
+    return path.with_name(path.stem + CLIP_FOLDER_SUFFIX)
+
+
+def _write_clips(path: Path, source: FrameSource, frames: list[int], cfg,
+                 options: ExportOptions, bar) -> list[Path]:
+    folder = clip_folder(path)
+    rel = f"./{folder.name}"
+    work = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=path.parent))
+    old = None
+    try:
+        stage = Usd.Stage.CreateNew(str(work / TOPOLOGY_NAME))
+        _stage_metadata(stage, cfg, options, frames)
+        _define_scene(stage, cfg, options)
+        _save(stage.GetRootLayer(), work / TOPOLOGY_NAME)
+        del stage
+
+        k = options.clip_frames
+        chunks = [frames[i:i + k] for i in range(0, len(frames), k)]
+        names = []
+        for chunk in chunks:
+            name = frame_name(CLIP_STEM, chunk[0], "usdc")
+            clip = Usd.Stage.CreateNew(str(work / name))
+            _layer_metadata(clip.GetRootLayer(), cfg, chunk[0], chunk[-1])
+            attrs = _sampled_attributes(UsdGeom.Mesh(clip.OverridePrim(MESH_PATH)))
+            for f in chunk:
+                author_sample(attrs, source.sample(f))
+                bar.advance(f"frame {f}")
+            _save(clip.GetRootLayer(), work / name)
+            del attrs, clip
+            names.append(name)
+
+        first = Sdf.Layer.FindOrOpen(str(work / names[0]))
+        manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([first], Sdf.Path(MESH_PATH))
+        del first
+        _layer_metadata(manifest, cfg, frames[0], frames[-1])
+        if not manifest.Export(str(work / MANIFEST_NAME)):
+            raise UsdExportError(f"{folder / MANIFEST_NAME}: cannot write the manifest")
+
+        # Complete: retire the old export (root first, so it stops looking complete),
+        # move the folder into place, then write the root layer last.
+        if path.exists():
+            path.unlink()
+        if folder.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".old",
+                                        dir=path.parent))
+            os.replace(folder, old / folder.name)
+        _publish_mode(work)
+        os.replace(work, folder)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    finally:
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    with atomic_path(path) as tmp:
+        root = Usd.Stage.CreateNew(str(tmp))
+        root.GetRootLayer().subLayerPaths.append(f"{rel}/{TOPOLOGY_NAME}")
+        _stage_metadata(root, cfg, options, frames)
+        clips = Usd.ClipsAPI(root.OverridePrim(MESH_PATH))
+        clips.SetClipPrimPath(MESH_PATH)
+        clips.SetClipAssetPaths(Sdf.AssetPathArray([f"{rel}/{n}" for n in names]))
+        clips.SetClipActive(Vt.Vec2dArray([Gf.Vec2d(c[0], i) for i, c in enumerate(chunks)]))
+        clips.SetClipTimes(Vt.Vec2dArray([Gf.Vec2d(f, f) for f in frames]))
+        clips.SetClipManifestAssetPath(Sdf.AssetPath(f"{rel}/{MANIFEST_NAME}"))
+        _save(root.GetRootLayer(), path)
+        del clips, root
+        _publish_mode(tmp)
+    files = [folder / TOPOLOGY_NAME, *(folder / n for n in names), folder / MANIFEST_NAME]
+    return [*files, path]
+
+
+def export_usd(cfg, path: str | Path, frames, options: ExportOptions, device: str = "cpu",
+               threads: int | None = None, verbosity: int = 0, ocean=None) -> ExportResult:
+    """Export `frames` (an iterable of frame numbers, e.g. a `FrameRange`) of `cfg`'s ocean.
+
+    `ocean` overrides the wave source (anything with ``frame(t) -> OceanFrame``).
+    """
+    from oceanwarp.progress import progress
+
+    path = Path(path)
+    if path.suffix.lower() not in EXTENSIONS:
+        raise ValueError(f"{path}: the output must end in {', '.join(EXTENSIONS)}")
+    options.check()
+    frames = [int(f) for f in frames]
+    if not frames:
+        raise ValueError("no frames to export")
+    t0 = time.perf_counter()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    source = FrameSource(cfg, options, device=device, threads=threads, ocean=ocean)
+    setup = time.perf_counter() - t0
+    write = _write_clips if options.clips else _write_single
+    with progress(len(frames), "export-usd", verbosity) as bar:
+        files = write(path, source, frames, cfg, options, bar)
+    return ExportResult(path=path, frames=len(frames), vertices=options.grid ** 2,
+                        files=files, seconds=time.perf_counter() - t0, setup_seconds=setup)
