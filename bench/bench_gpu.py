@@ -1,0 +1,86 @@
+"""The CUDA path: frame time on a GPU, and agreement of CUDA and CPU images.
+
+    python bench/bench_gpu.py [--device cuda:0] [--json PATH]
+
+Times, on the device, a 1920x1080 frame of configs/default.yaml including the ocean
+at N = 512 (3 cascades, foam history) with full shading at 1 and 4 samples per pixel
+(median of several frames after warm-up, data staying on the device until the
+frame is copied back), and renders one 320x180 frame on both the device and the CPU
+to report their SSIM. Needs only warp, numpy, pydantic, PyYAML, colour-science and
+scikit-image: no OpenImageIO or USD.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def _time_frames(fr, frames, sync):
+    times = []
+    for f in frames:
+        t = time.perf_counter()
+        fr.linear(f)  # includes the copy of the finished image to the host
+        sync()
+        times.append((time.perf_counter() - t) * 1000.0)
+    return times
+
+
+def run(quick: bool = False, device: str = "cuda:0") -> dict:
+    from oceanwarp import config, warp_runtime
+    from oceanwarp.pipeline import FrameRenderer
+
+    wp = warp_runtime.init()
+    if not any(d.alias == device or (device == "cuda" and d.is_cuda) for d in wp.get_devices()):
+        print(f"no {device} here; skipped")
+        return {"skipped": f"no {device}"}
+    base = ROOT / "configs" / "default.yaml"
+    out = {"device": wp.get_device(device).name}
+    n = 5 if quick else 20
+    for spp in (1, 4):
+        cfg = config.load(base, ["render.width=1920", "render.height=1080",
+                                 f"render.samples={spp}", "ocean.resolution=512"])
+        fr = FrameRenderer(cfg, device=device)
+        fr.linear(0)  # compile and warm up
+        times = _time_frames(fr, range(1, n + 1), lambda: wp.synchronize_device(device))
+        med = statistics.median(times)
+        out[f"1080p_{spp}spp_ms"] = {"median": med, "min": min(times), "max": max(times),
+                                     "fps": 1000.0 / med}
+        print(f"{device} 1920x1080 {spp} spp, ocean N=512: median {med:.2f} ms "
+              f"(min {min(times):.2f}, max {max(times):.2f}) = {1000 / med:.0f} frames/s")
+    from skimage.metrics import structural_similarity
+
+    cfg = config.load(base, ["render.width=320", "render.height=180"])
+    imgs = {}
+    for dev in (device, "cpu"):
+        fr = FrameRenderer(cfg, device=dev)
+        imgs[dev] = fr.display(fr.linear(3))
+    s = float(structural_similarity(imgs["cpu"], imgs[device], data_range=1.0, channel_axis=-1,
+                                    gaussian_weights=True, sigma=1.5,
+                                    use_sample_covariance=False))
+    out["ssim_cuda_vs_cpu"] = s
+    print(f"SSIM {device} vs cpu at 320x180: {s:.5f}")
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--device", default="cuda:0")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args()
+    res = run(a.quick, a.device)
+    if a.json:
+        a.json.write_text(json.dumps(res, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
