@@ -49,12 +49,22 @@ def run(quick: bool = False, device: str = "cuda:0") -> dict:
                                  f"render.samples={spp}", "ocean.resolution=512"])
         fr = FrameRenderer(cfg, device=device)
         fr.linear(0)  # compile and warm up
-        times = _time_frames(fr, range(1, n + 1), lambda: wp.synchronize_device(device))
-        med = statistics.median(times)
-        out[f"1080p_{spp}spp_ms"] = {"median": med, "min": min(times), "max": max(times),
-                                     "fps": 1000.0 / med}
-        print(f"{device} 1920x1080 {spp} spp, ocean N=512: median {med:.2f} ms "
-              f"(min {min(times):.2f}, max {max(times):.2f}) = {1000 / med:.0f} frames/s")
+        sync = lambda: wp.synchronize_device(device)  # noqa: E731
+        resident = []
+        for f in range(1, n + 1):  # ocean + render, image left on the device
+            sync()
+            t0 = time.perf_counter()
+            tt = cfg.frame_time(f)
+            fr.renderer.render_device(fr.ocean.frame(tt), tt)
+            sync()
+            resident.append((time.perf_counter() - t0) * 1000.0)
+        times = _time_frames(fr, range(1, n + 1), sync)  # plus the copy to the host
+        for label, ts in (("on device", resident), ("with copy to host", times)):
+            med = statistics.median(ts)
+            key = f"1080p_{spp}spp_ms" + ("" if label == "on device" else "_to_host")
+            out[key] = {"median": med, "min": min(ts), "max": max(ts), "fps": 1000.0 / med}
+            print(f"{device} 1920x1080 {spp} spp, ocean N=512, {label}: median {med:.2f} ms "
+                  f"(min {min(ts):.2f}, max {max(ts):.2f}) = {1000 / med:.0f} frames/s")
     from skimage.metrics import structural_similarity
 
     cfg = config.load(base, ["render.width=320", "render.height=180"])
