@@ -10,17 +10,18 @@ ocean:
     fetch: 600.0
     spreading: donelan_banner
   foam:
-    threshold: 0.55
-    coverage: 1.3
+    threshold: 0.7
+    coverage: 1.2
 camera:
   position: [0.0, 14.0, 0.0]
   look_at: [0.0, 6.0, -120.0]
 sun:
-  elevation: 18.0
-  intensity: 0.5
+  elevation: 32.0
+  azimuth: -60.0
+  intensity: 0.6
 sky:
-  turbidity: 8.0
-  fog_density: 1.2e-4
+  turbidity: 5.0
+  fog_density: 8.0e-5
 output:
   dir: out/storm
   name: storm
