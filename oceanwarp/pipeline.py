@@ -7,6 +7,7 @@ with `--resume`, or split across machines.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,13 @@ class FrameResult:
     skipped: bool = False
 
 
+# Warp compiles or loads a module on its first launch, and two threads doing that for
+# the same module at once can crash the process (seen with `regress -j 2`). Every
+# FrameRenderer is built, and renders its first frame, under this lock; later frames
+# run concurrently.
+_LOAD_LOCK = threading.RLock()
+
+
 class FrameRenderer:
     """Owns the ocean simulation and the renderer for one config on one device."""
 
@@ -36,13 +44,21 @@ class FrameRenderer:
 
         self.cfg = cfg
         self.device = device
-        self.ocean = make_ocean(cfg, device=device, threads=threads)
-        self.renderer = Renderer(cfg, device=device, threads=threads)
+        with _LOAD_LOCK:
+            self.ocean = make_ocean(cfg, device=device, threads=threads)
+            self.renderer = Renderer(cfg, device=device, threads=threads)
         self.hash = config_hash(cfg)
+        self._warm = False
 
     def linear(self, frame: int) -> np.ndarray:
         """Scene-linear RGB (H x W x 3 float32) of a frame."""
         t = self.cfg.frame_time(frame)
+        if not self._warm:
+            with _LOAD_LOCK:
+                image = self.renderer.render(self.ocean.frame(t), t)
+                self.display(image)  # loads the tonemap kernels too
+            self._warm = True
+            return image
         return self.renderer.render(self.ocean.frame(t), t)
 
     def display(self, linear: np.ndarray) -> np.ndarray:

@@ -394,3 +394,16 @@ def test_default_thresholds_catch_small_real_changes(reference_render, change):
     for a, b in zip(base, new, strict=True):
         c = compare(a, b, cfg.regress)
         assert not c.ok, f"{change}: passed with {c.metrics}"
+
+
+def test_parallel_cases_in_threads_do_not_crash(tmp_path):
+    """Two threads loading the same Warp modules at once used to segfault (regress -j 2)."""
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    r = subprocess.run([sys.executable, "-m", "oceanwarp", "regress", "jonswap", "calm",
+                        "phillips", "-j", "2", "-q", "--out", str(tmp_path / "out")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
