@@ -78,6 +78,43 @@ def test_signal_stops_cleanly(tmp_path, sig, code):
         assert images.image_is_complete(p), p
 
 
+def test_sigint_during_bake_keeps_finished_maps_whole(tmp_path):
+    cfg = tiny_config(tmp_path, frames=400)
+    out = tmp_path / "bake"
+    proc = oceanwarp("bake", str(cfg), "-o", str(out), "-q")
+    t = time.time()
+    while len(list(out.glob("foam.*.exr"))) < 2 and time.time() - t < 120:
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert not temp_files(out)
+    maps = sorted(out.glob("*.exr"))
+    assert maps
+    for p in maps:
+        assert images.image_is_complete(p), p
+
+
+@pytest.mark.parametrize("clips", [False, True], ids=["single", "clips"])
+def test_sigint_during_usd_export_leaves_nothing_that_looks_complete(tmp_path, clips):
+    cfg = tiny_config(tmp_path, frames=400)
+    target = tmp_path / "ocean.usdc" if not clips else tmp_path / "ocean.usd"
+    args = ["export-usd", str(cfg), "-o", str(target), "--grid", "64", "-q"]
+    proc = oceanwarp(*args, *(["--clips"] if clips else []))
+    time.sleep(0.5)
+    t = time.time()
+    while time.time() - t < 120:  # wait until frames are being written
+        assert proc.poll() is None, proc.stderr.read()
+        if any(tmp_path.rglob("*.usdc")) or time.time() - t > 15:
+            break
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert not target.exists()
+
+
 def test_kill_9_then_resume_matches_uninterrupted_run(tmp_path):
     cfg = tiny_config(tmp_path, frames=12)
     out = tmp_path / "out"
