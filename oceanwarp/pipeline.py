@@ -178,6 +178,9 @@ def render_sequence(cfg: Config, frames: FrameRange, out_dir: Path, device: str 
         for r in scheduler.run(task, todo, plan):
             if gather:
                 frame, linear, display, meta = r
+                # arrays that crossed the network can be read-only views; own them
+                linear = np.array(linear, dtype=np.float32, order="C", copy=True)
+                display = np.array(display, dtype=np.float32, order="C", copy=True)
                 r = write_frame(cfg, out_dir, frame, linear, display, meta)
             results.append(r)
             bar.advance(f"frame {r.frame}")
