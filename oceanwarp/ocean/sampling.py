@@ -167,7 +167,7 @@ def foam_at(fields: wp.array3d(dtype=vec8), foam: wp.array3d(dtype=float), patch
 
 
 @wp.func
-def _sample_level(data: wp.array(dtype=vec8), base: int, n: int, patch: float, x: float,
+def sample_level(data: wp.array(dtype=vec8), base: int, n: int, patch: float, x: float,
                   z: float):
     scale = float(n) / patch
     u = x * scale
@@ -200,9 +200,9 @@ def sample_pyramid(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32)
     l = wp.clamp(lod, 0.0, float(levels - 1))
     l0 = int(wp.floor(l))
     f = l - float(l0)
-    s = _sample_level(data, offsets[c * levels + l0], n >> l0, patch, x0, z0)
+    s = sample_level(data, offsets[c * levels + l0], n >> l0, patch, x0, z0)
     if f > 0.0:
-        s1 = _sample_level(data, offsets[c * levels + l0 + 1], n >> (l0 + 1), patch, x0, z0)
+        s1 = sample_level(data, offsets[c * levels + l0 + 1], n >> (l0 + 1), patch, x0, z0)
         s = wp.lerp(s, s1, f)
     return s
 

@@ -76,6 +76,7 @@ from oceanwarp.ocean.sampling import (
     FieldPyramid,
     heights_at,
     patch_vector,
+    sample_level,
     sample_normal,
 )
 from oceanwarp.render import brdf, camera, raymarch, scene, sky, tonemap
@@ -255,24 +256,7 @@ def _filtered_surface(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int
                 lv = l0 + step
                 n = sh.grid_n >> lv
                 base = offsets[c * sh.levels + lv]
-                scale = float(n) / sh.patches[c]
-                u = x0 * scale
-                v = z0 * scale
-                fu = wp.floor(u)
-                fv = wp.floor(v)
-                au = u - fu
-                av = v - fv
-                mask = n - 1
-                i0 = int(fu) & mask
-                j0 = int(fv) & mask
-                i1 = (i0 + 1) & mask
-                j1 = (j0 + 1) & mask
-                bu = 1.0 - au
-                bv = 1.0 - av
-                r0 = base + j0 * n
-                r1 = base + j1 * n
-                sc = sc + (data[r0 + i0] * (bu * bv) + data[r0 + i1] * (au * bv)
-                           + data[r1 + i0] * (bu * av) + data[r1 + i1] * (au * av)) * w
+                sc = sc + sample_level(data, base, n, sh.patches[c], x0, z0) * w
         clear *= 1.0 - wp.clamp(sc[P_FOAM], 0.0, 1.0)
         s = s + sc
     return s, 1.0 - clear
