@@ -36,10 +36,10 @@ def run(quick: bool = False) -> dict:
     frames = 8 if quick else 24
     res = {"frames": frames, "cores": cores}
     with tempfile.TemporaryDirectory() as tmp:
-        _render(2, 1, 1, Path(tmp) / "warm")  # compile once, outside the timings
         for label, w, t in (("1 worker x 1 thread", 1, 1),
                             (f"1 worker x {cores} threads", 1, cores),
                             (f"{cores} workers x 1 thread", cores, 1)):
+            _render(w, w, t, Path(tmp) / "warm")  # compile this variant outside the timing
             s = _render(frames, w, t, Path(tmp) / label.replace(" ", "_"))
             res[label] = {"seconds": s, "fps": frames / s}
     base = res["1 worker x 1 thread"]["fps"]

@@ -254,3 +254,30 @@ def test_long_run_memory_and_kernel_cache_stay_flat(tmp_path, frames):
     grown = _rss_mb() - rss0
     assert grown < 20.0, f"RSS grew {grown:.1f} MB over {frames} frames"
     assert _kernel_cache_files() == cache0
+
+
+def test_sigint_during_regress_stops_cleanly_and_spares_goldens(tmp_path):
+    import hashlib
+
+    def digest(folder: Path) -> str:
+        h = hashlib.sha256()
+        for p in sorted(folder.rglob("*")):
+            if p.is_file():
+                h.update(p.name.encode() + p.read_bytes())
+        return h.hexdigest()
+
+    before = digest(ROOT / "golden")
+    out = tmp_path / "regress"
+    proc = oceanwarp("regress", "--out", str(out), "-q")
+    t = time.time()
+    while not list(out.rglob("*.new.png")) and time.time() - t < 120:
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert not temp_files(out)
+    for p in out.rglob("*.png"):
+        assert images.image_is_complete(p), p
+    assert digest(ROOT / "golden") == before
