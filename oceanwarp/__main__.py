@@ -1,7 +1,5 @@
 """`python -m oceanwarp`."""
 
-import sys
+from oceanwarp.cli import entry
 
-from oceanwarp.cli import main
-
-sys.exit(main())
+entry()

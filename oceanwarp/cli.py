@@ -303,5 +303,21 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()
 
 
+def entry() -> None:
+    """Console-script entry point.
+
+    After an interrupt, exit at once: finished files are already whole (writes are
+    atomic), and waiting for worker threads at interpreter shutdown could hang.
+    """
+    code = main()
+    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

@@ -45,49 +45,60 @@ _DEFERRED = (signal.SIGINT, signal.SIGTERM)
 def _signals_deferred():
     """Hold SIGINT/SIGTERM until the block ends, so a file is either whole or absent.
 
-    The signal stays pending and is handled (KeyboardInterrupt, or our SIGTERM
-    handler) as soon as the write and rename are done.
+    A signal that arrives meanwhile is recorded and raised again as soon as the
+    block is done, so the usual handler (KeyboardInterrupt, or the CLI's SIGTERM
+    handler) runs right after the write. Handlers are swapped rather than the
+    thread's signal mask changed: the kernel may deliver a signal to any thread
+    (Warp launch threads included), and Python then handles it in the main thread.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
+    pending: list[int] = []
+    old = {s: signal.getsignal(s) for s in _DEFERRED}
+
+    def hold(signum, frame):
+        pending.append(signum)
+
+    for s in _DEFERRED:
+        signal.signal(s, hold)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(pending):
+            signal.raise_signal(s)
 
 
 @contextmanager
 def atomic_path(path: str | Path, suffix: str | None = None):
     """Yield a temporary path beside `path`; rename it onto `path` only on success.
 
-    SIGINT and SIGTERM are deferred while the file is written, so an interrupted
-    run leaves either the finished file or nothing, never a temporary.
+    An exception (Ctrl-C included) inside the block removes the temporary; SIGINT
+    and SIGTERM are held while the temporary is created and while it is renamed,
+    so an interrupted run leaves the finished file or nothing. Short writes (frame
+    images) hold the signals for the whole write with `_signals_deferred`; long ones
+    (a USD export) stay interruptible.
     """
-    with _signals_deferred():
-        with _atomic_path(path, suffix) as tmp:
-            yield tmp
-
-
-@contextmanager
-def _atomic_path(path: str | Path, suffix: str | None = None):
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ImageIOError(f"{path.parent}: cannot create folder: {e.strerror}") from e
     suffix = suffix if suffix is not None else path.suffix
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix,
-                                   dir=path.parent)
-    except OSError as e:
-        raise ImageIOError(f"{path}: cannot write: {e.strerror}") from e
-    os.close(fd)
+    with _signals_deferred():
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix,
+                                       dir=path.parent)
+        except OSError as e:
+            raise ImageIOError(f"{path}: cannot write: {e.strerror}") from e
+        os.close(fd)
     try:
         yield Path(tmp)
-        os.chmod(tmp, _FILE_MODE)
-        os.replace(tmp, path)
+        with _signals_deferred():
+            os.chmod(tmp, _FILE_MODE)
+            os.replace(tmp, path)
     except BaseException:
         try:
             os.unlink(tmp)
@@ -102,16 +113,22 @@ def _write(path: Path, pixels: np.ndarray, fmt: str, attributes: dict | None = N
     spec = oiio.ImageSpec(w, h, c, fmt)
     for key, value in (attributes or {}).items():
         spec.attribute(key, value)
-    with atomic_path(path) as tmp:
+    with _signals_deferred(), atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(str(path))
         if out is None:
             raise ImageIOError(f"{path}: no writer for this format: {oiio.geterror()}")
         # ImageOutput.create picks the format from the final name; open the temp file.
         if not out.open(str(tmp), spec):
             raise ImageIOError(f"{path}: cannot write: {out.geterror()}")
-        ok = out.write_image(np.ascontiguousarray(pixels))
-        err = out.geterror()
-        ok = out.close() and ok
+        closed = False
+        try:
+            ok = out.write_image(np.ascontiguousarray(pixels))
+            err = out.geterror()
+            ok = out.close() and ok
+            closed = True
+        finally:
+            if not closed:  # close before the temporary is removed, or it may reappear
+                out.close()
         if not ok:
             raise ImageIOError(f"{path}: write failed: {err or out.geterror()}")
         if tmp.stat().st_size == 0:
