@@ -80,20 +80,22 @@ def add_frames_arg(p: argparse.ArgumentParser) -> None:
                    help="frames to process, END inclusive (default: all of animation.frames)")
 
 
-def add_parallel_args(p: argparse.ArgumentParser) -> None:
+def add_parallel_args(p: argparse.ArgumentParser, gather: bool = True,
+                      default_workers: str = "one per core for sequences, threads within "
+                                             "the frame for a still") -> None:
     g = p.add_argument_group("parallelism")
     g.add_argument("--workers", type=int, metavar="N",
-                   help="worker processes across frames (default: one per core for "
-                        "sequences, threads within the frame for a still)")
+                   help=f"worker processes across frames (default: {default_workers})")
     g.add_argument("--threads", type=int, metavar="N",
                    help="CPU threads within each frame (default: cores / workers)")
     g.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="send frames as tasks to an existing Dask distributed scheduler")
     g.add_argument("--cluster", metavar="local:N",
                    help="start a local Dask cluster with N worker processes for this run")
-    g.add_argument("--gather", action="store_true",
-                   help="with Dask: send pixels back and write files here, for workers "
-                        "without the shared output folder")
+    if gather:
+        g.add_argument("--gather", action="store_true",
+                       help="with Dask: send results back and write files here, for "
+                            "workers without the shared output folder")
 
 
 def parallel_plan(args, frames: int):

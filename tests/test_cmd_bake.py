@@ -89,3 +89,24 @@ def test_bake_errors(write_config, tmp_path, capsys):
     assert bake(path, "-o", tmp_path / "x", "--frames", "5") == cli.EXIT_USAGE
     assert bake(path) == cli.EXIT_USAGE  # -o is required
     assert not (tmp_path / "x").exists()
+
+
+def test_bake_output_does_not_depend_on_the_worker_count(write_config, tmp_path):
+    path = write_config(TINY.format(cascades=2).replace("frames: 2", "frames: 3"))
+    assert bake(path, "-o", tmp_path / "one", "--workers", "1", "--threads", "1") == 0
+    assert bake(path, "-o", tmp_path / "pool", "--workers", "2") == 0
+    one = [p.name for p in files_under(tmp_path / "one")]
+    assert one == [p.name for p in files_under(tmp_path / "pool")]
+    assert len(one) == 3 * 3 * 2
+    for name in one:
+        a, meta_a = read_image(tmp_path / "one" / name)
+        b, meta_b = read_image(tmp_path / "pool" / name)
+        assert np.array_equal(a, b), name
+        assert meta_a == meta_b
+
+
+def test_bake_rejects_bad_worker_counts(write_config, tmp_path, capsys):
+    path = write_config(TINY.format(cascades=1))
+    assert bake(path, "-o", tmp_path / "x", "--workers", "0") == cli.EXIT_USAGE
+    assert "--workers must be >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

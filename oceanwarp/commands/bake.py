@@ -1,5 +1,9 @@
 """`oceanwarp bake CONFIG -o DIR [--frames A:B[:S]] [--cascade all|0..3]`: EXR maps per frame.
 
+Frames are independent, so like `render` a sequence uses a pool of worker processes
+(``--workers``, one per core by default) or a Dask cluster (``--cluster``,
+``--scheduler``, ``--gather``); the maps do not depend on where a frame ran.
+
 Like Blender's ocean bake, every frame writes three half-float EXR maps of a patch's
 N x N grid into DIR:
 
@@ -25,6 +29,7 @@ Metadata (`oceanwarp:` attributes): frame, time [s], patch_size [m], cascade, ca
 resolution, seed, model, config_hash, and what the channels hold.
 """
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from oceanwarp import cli
@@ -40,8 +45,7 @@ def setup(p) -> None:
     p.add_argument("--cascade", default="all", choices=["all", "0", "1", "2", "3"],
                    help="bake every cascade (default) or only this one; cascade 0 is "
                         "the largest patch and keeps the plain file names")
-    p.add_argument("--threads", type=int, metavar="N",
-                   help="CPU threads per frame (default: all cores)")
+    cli.add_parallel_args(p)
 
 
 def map_name(kind: str, cascade: int, frame: int) -> str:
@@ -77,6 +81,69 @@ CHANNELS = {
 }
 
 
+# One ocean per worker process, reused by every frame it bakes.
+_OCEANS: dict = {}
+
+
+def _cached_ocean(cfg, device: str, threads: int | None):
+    from oceanwarp.config import config_hash
+    from oceanwarp.ocean.simulate import make_ocean
+
+    key = (config_hash(cfg), device, threads)
+    ocean = _OCEANS.get(key)
+    if ocean is None:
+        _OCEANS.clear()  # one config at a time per process: bounded memory
+        ocean = _OCEANS[key] = make_ocean(cfg, device=device, threads=threads)
+    return ocean
+
+
+@dataclass(frozen=True)
+class BakeTask:
+    """Bake one frame's maps; picklable, so it runs the same in a worker or on a cluster."""
+
+    config: dict  # plain data, validated again where it runs
+    out_dir: str
+    cascades: tuple[int, ...]
+    device: str = "cpu"
+    threads: int | None = None
+    gather: bool = False  # return the maps to the caller instead of writing them
+
+    def __call__(self, frame: int):
+        from oceanwarp.config import config_hash, from_dict
+
+        cfg = from_dict(self.config)
+        ocean = _cached_ocean(cfg, self.device, self.threads)
+        t = cfg.frame_time(frame)
+        fr = ocean.frame(t)
+        fields, foam = fr.fields.numpy(), fr.foam.numpy()
+        digest = config_hash(cfg)
+        files = []
+        for c in self.cascades:
+            maps = cascade_maps(fields[c], foam[c])
+            for kind in MAPS:
+                meta = {"frame": int(frame), "time": float(t),
+                        "patch_size": float(fr.patch_sizes[c]), "cascade": c,
+                        "cascades": len(fr.patch_sizes), "resolution": int(fr.resolution),
+                        "seed": int(cfg.seed), "model": cfg.ocean.model.value,
+                        "config_hash": digest, "channels": CHANNELS[kind]}
+                files.append((map_name(kind, c, frame), maps[kind], meta))
+        if self.gather:
+            return frame, files
+        write_maps(Path(self.out_dir), files)
+        return frame, None
+
+
+def write_maps(out: Path, files) -> None:
+    """Write (name, image, metadata) triples as half-float EXRs, each atomically."""
+    import numpy as np
+
+    from oceanwarp.io.images import write_exr
+
+    for name, image, meta in files:
+        # arrays that crossed the network can be read-only views; own them
+        write_exr(out / name, np.array(image, dtype=np.float32, order="C", copy=True), meta)
+
+
 def run(args, console: cli.Console) -> int:
     cfg = cli.load_config(args.config, args.overrides)
     frames = cli.frame_range(args, cfg)
@@ -90,8 +157,6 @@ def run(args, console: cli.Console) -> int:
             raise cli.CommandError(
                 f"--cascade {chosen[0]}: the config has {cascades} cascade(s) "
                 f"(0..{cascades - 1})")
-    if args.threads is not None and args.threads < 1:
-        raise cli.CommandError(f"--threads must be >= 1, got {args.threads}")
 
     from oceanwarp import warp_runtime
 
@@ -99,28 +164,20 @@ def run(args, console: cli.Console) -> int:
         warp_runtime.check_device(args.device)
     except ValueError as e:
         raise cli.CommandError(str(e)) from None
-    from oceanwarp.config import config_hash
-    from oceanwarp.io.images import write_exr
-    from oceanwarp.ocean.simulate import make_ocean
+    from oceanwarp import scheduler
+    from oceanwarp.config import to_dict
     from oceanwarp.progress import progress
 
-    ocean = make_ocean(cfg, device=args.device, threads=args.threads)
-    digest = config_hash(cfg)
-    with progress(len(frames), "bake", args.verbosity) as bar:
-        for f in frames:
-            t = cfg.frame_time(f)
-            frame = ocean.frame(t)
-            fields, foam = frame.fields.numpy(), frame.foam.numpy()
-            for c in chosen:
-                maps = cascade_maps(fields[c], foam[c])
-                for kind in MAPS:
-                    meta = {"frame": int(f), "time": float(t),
-                            "patch_size": float(frame.patch_sizes[c]), "cascade": c,
-                            "cascades": len(frame.patch_sizes),
-                            "resolution": int(frame.resolution), "seed": int(cfg.seed),
-                            "model": cfg.ocean.model.value, "config_hash": digest,
-                            "channels": CHANNELS[kind]}
-                    write_exr(out / map_name(kind, c, f), maps[kind], meta)
-            bar.advance(f"frame {f}")
+    plan = cli.parallel_plan(args, len(frames))
+    threads = plan.threads_per_worker() if plan.backend != "serial" else plan.threads
+    task = BakeTask(to_dict(cfg), str(out), tuple(chosen), args.device, threads, args.gather)
+    try:
+        with progress(len(frames), "bake", args.verbosity) as bar:
+            for frame, files in scheduler.run(task, list(frames), plan):
+                if files is not None:
+                    write_maps(out, files)
+                bar.advance(f"frame {frame}")
+    except scheduler.SchedulerError as e:
+        raise cli.CommandError(str(e), cli.EXIT_FAILED) from None
     console.info(f"baked {len(frames)} frame(s) x {len(chosen)} cascade(s) into {out}")
     return cli.EXIT_OK
