@@ -487,3 +487,23 @@ def test_threads_split_rows_without_changing_a_bit(tmp_path, small_cfg):
                         for n in ("points", "normals", "velocities", "primvars:foam")]
     for a, b in zip(out[1], out[3], strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("clips", [False, True], ids=["single", "clips"])
+def test_frame_workers_write_the_same_file(exported, tmp_path, small_cfg, clips):
+    """Frames sampled by 2 worker processes (arriving in any order) are authored in frame
+    order and equal the single-process export sample for sample."""
+    cfg_path, _ = small_cfg
+    out = tmp_path / ("pool.usd" if clips else "pool.usdc")
+    extra = ["--clips"] if clips else []
+    code = cli.main(["export-usd", str(cfg_path), "-o", str(out), "--frames", "1:3",
+                     "--grid", str(GRID), "--workers", "2", "-q", *extra])
+    assert code == 0
+    _sa, a = mesh_of(exported[1] if clips else exported[0])
+    _sb, b = mesh_of(out)
+    assert b.GetPointsAttr().GetTimeSamples() == [1.0, 2.0, 3.0]
+    for t in (1, 2, 3):
+        for name in ("points", "normals", "velocities", "extent", "primvars:foam"):
+            np.testing.assert_array_equal(get(b.GetPrim().GetAttribute(name), t),
+                                          get(a.GetPrim().GetAttribute(name), t),
+                                          err_msg=name)

@@ -3,6 +3,10 @@
 Writes the animated ocean surface as a USD mesh for DCC tools: one file, or with
 `--clips` a small root layer plus one clip layer per frame in ``FILE.clips/`` (memory
 bounded for any number of frames). See `oceanwarp.io.usd` for the stage layout.
+
+This process authors the stage; by default it also samples every frame (threads across
+all cores within a frame). ``--workers N``, ``--cluster local:N`` or ``--scheduler``
+sample frames elsewhere and send them back, in order; the file is the same.
 """
 
 from __future__ import annotations
@@ -56,8 +60,8 @@ def setup(p) -> None:
     p.add_argument("--clip-frames", type=int, default=1, metavar="N",
                    help="with --clips: frames per clip layer (default: 1)")
     cli.add_device_arg(p)
-    p.add_argument("--threads", type=int, metavar="N",
-                   help="CPU threads of the simulation and the mesh sampling (default: all cores)")
+    cli.add_parallel_args(p, gather=False, default_workers="1: this process samples "
+                          "every frame with threads across all cores")
 
 
 def run(args, console: cli.Console) -> int:
@@ -85,8 +89,16 @@ def run(args, console: cli.Console) -> int:
         options.check()
     except ValueError as e:
         raise cli.CommandError(str(e)) from None
-    result = usd.export_usd(cfg, out, frames, options, device=args.device,
-                            threads=args.threads, verbosity=args.verbosity)
+    if args.workers is None and args.scheduler is None and args.cluster is None:
+        args.workers = 1  # the stage is authored here; frame workers are opt-in
+    plan = cli.parallel_plan(args, len(frames))
+    from oceanwarp.scheduler import SchedulerError
+
+    try:
+        result = usd.export_usd(cfg, out, frames, options, device=args.device,
+                                threads=args.threads, verbosity=args.verbosity, plan=plan)
+    except SchedulerError as e:
+        raise cli.CommandError(str(e), cli.EXIT_FAILED) from None
     mb = result.bytes / 1e6
     layout = f" + {usd.clip_folder(out).name}/" if args.clips else ""
     console.info(f"wrote {out}{layout}: {result.frames} frame(s), {options.grid}x{options.grid} "

@@ -194,6 +194,50 @@ class FrameSource:
                            extent=np.stack([points.min(axis=0), points.max(axis=0)]))
 
 
+# One FrameSource per worker process, reused by every frame it samples.
+_SOURCES: dict = {}
+
+
+@dataclass(frozen=True)
+class SampleTask:
+    """Sample one frame on the mesh grid; picklable, so it runs in a worker process or on
+    a Dask cluster. The stage itself is always authored by the calling process."""
+
+    config: dict  # plain data, validated again where it runs
+    options: ExportOptions
+    device: str = "cpu"
+    threads: int | None = None
+
+    def __call__(self, frame: int) -> FrameSample:
+        from oceanwarp.config import config_hash, from_dict
+
+        cfg = from_dict(self.config)
+        key = (config_hash(cfg), self.options, self.device, self.threads)
+        source = _SOURCES.get(key)
+        if source is None:
+            _SOURCES.clear()  # one export at a time per process: bounded memory
+            source = _SOURCES[key] = FrameSource(cfg, self.options, self.device,
+                                                 self.threads)
+        return source.sample(frame)
+
+
+def _in_order(results, frames: list[int]):
+    """Yield FrameSamples in the order of `frames` from results arriving in any order
+    (at most the frames in flight wait here)."""
+    waiting = {}
+    it = iter(results)
+    try:
+        for f in frames:
+            while f not in waiting:
+                sample = next(it)
+                waiting[sample.frame] = sample
+            yield waiting.pop(f)
+    finally:
+        close = getattr(it, "close", None)
+        if close is not None:
+            close()
+
+
 # ----------------------------------------------------------------------------- authoring
 
 
@@ -317,14 +361,14 @@ def _publish_mode(path: Path) -> None:
 # ----------------------------------------------------------------------------- writers
 
 
-def _write_single(path: Path, source: FrameSource, frames: list[int], cfg,
+def _write_single(path: Path, samples, frames: list[int], cfg,
                   options: ExportOptions, bar) -> list[Path]:
     with atomic_path(path) as tmp:
         stage = Usd.Stage.CreateNew(str(tmp))
         _stage_metadata(stage, cfg, options, frames)
         attrs = _sampled_attributes(_define_scene(stage, cfg, options))
         for f in frames:
-            author_sample(attrs, source.sample(f))
+            author_sample(attrs, next(samples))
             bar.advance(f"frame {f}")
         _save(stage.GetRootLayer(), path)
         del attrs, stage
@@ -338,7 +382,7 @@ def clip_folder(path: str | Path) -> Path:
     return path.with_name(path.stem + CLIP_FOLDER_SUFFIX)
 
 
-def _write_clips(path: Path, source: FrameSource, frames: list[int], cfg,
+def _write_clips(path: Path, samples, frames: list[int], cfg,
                  options: ExportOptions, bar) -> list[Path]:
     folder = clip_folder(path)
     rel = f"./{folder.name}"
@@ -360,7 +404,7 @@ def _write_clips(path: Path, source: FrameSource, frames: list[int], cfg,
             _layer_metadata(clip.GetRootLayer(), cfg, chunk[0], chunk[-1])
             attrs = _sampled_attributes(UsdGeom.Mesh(clip.OverridePrim(MESH_PATH)))
             for f in chunk:
-                author_sample(attrs, source.sample(f))
+                author_sample(attrs, next(samples))
                 bar.advance(f"frame {f}")
             _save(clip.GetRootLayer(), work / name)
             del attrs, clip
@@ -408,11 +452,16 @@ def _write_clips(path: Path, source: FrameSource, frames: list[int], cfg,
 
 
 def export_usd(cfg, path: str | Path, frames, options: ExportOptions, device: str = "cpu",
-               threads: int | None = None, verbosity: int = 0, ocean=None) -> ExportResult:
+               threads: int | None = None, verbosity: int = 0, ocean=None,
+               plan=None) -> ExportResult:
     """Export `frames` (an iterable of frame numbers, e.g. a `FrameRange`) of `cfg`'s ocean.
 
     `ocean` overrides the wave source (anything with ``frame(t) -> OceanFrame``).
+    `plan` (a `scheduler.Plan`) samples frames in worker processes or on a Dask cluster
+    while this process authors the stage; by default (and with `ocean`) this process
+    does both, with `threads` threads within each frame. The file does not depend on it.
     """
+    from oceanwarp import scheduler
     from oceanwarp.progress import progress
 
     path = Path(path)
@@ -424,10 +473,20 @@ def export_usd(cfg, path: str | Path, frames, options: ExportOptions, device: st
         raise ValueError("no frames to export")
     t0 = time.perf_counter()
     path.parent.mkdir(parents=True, exist_ok=True)
-    source = FrameSource(cfg, options, device=device, threads=threads, ocean=ocean)
+    if plan is None or plan.backend == "serial" or ocean is not None:
+        source = FrameSource(cfg, options, device=device, threads=threads, ocean=ocean)
+        samples = (source.sample(f) for f in frames)
+    else:
+        from oceanwarp.config import to_dict
+
+        task = SampleTask(to_dict(cfg), options, device, plan.threads_per_worker())
+        samples = _in_order(scheduler.run(task, frames, plan), frames)
     setup = time.perf_counter() - t0
     write = _write_clips if options.clips else _write_single
-    with progress(len(frames), "export-usd", verbosity) as bar:
-        files = write(path, source, frames, cfg, options, bar)
+    try:
+        with progress(len(frames), "export-usd", verbosity) as bar:
+            files = write(path, samples, frames, cfg, options, bar)
+    finally:
+        samples.close()  # stop the workers of an export that failed half way
     return ExportResult(path=path, frames=len(frames), vertices=options.grid ** 2,
                         files=files, seconds=time.perf_counter() - t0, setup_seconds=setup)
