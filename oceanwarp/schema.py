@@ -326,13 +326,16 @@ class Render(Strict):
     samples: int = F(1, "Samples per pixel [1].", ge=1, le=1024)
     filter: Filter = F(Filter.box, "Pixel reconstruction filter.")
     filter_width: float = F(1.0, "Gaussian filter standard deviation [px].", gt=0.0, le=4.0)
-    exposure: float = F(0.0, "Exposure [EV].", ge=-20.0, le=20.0)
+    exposure: float = F(0.0, "Exposure over a sunny-16 daylight camera (EV100 = 15, about "
+                        "+1.7 EV on the sky model's units), so 0 exposes a sunlit sea [EV].",
+                        ge=-20.0, le=20.0)
     tonemap: Tonemap = F(Tonemap.aces, "Display tonemap.")
     png_bits: Literal[8, 16] = F(8, "Bit depth of display PNG frames [bit].")
     max_distance: float = F(20000.0, "Far limit of the ray march [m].", gt=0.0, le=1e7)
     max_steps: int = F(160, "Ray march step limit [1].", ge=8, le=10000)
-    march_safety: float = F(0.5, "Fraction of the height gap taken per march step [1].",
-                            gt=0.0, le=1.0)
+    march_safety: float = F(
+        0.8, "Largest fraction of the height gap that one march step may close, given the "
+        "local slope and the frame's curvature bound [1].", gt=0.0, le=1.0)
     refine_steps: int = F(8, "Bisection/false-position steps after bracketing [1].", ge=0,
                           le=64)
     displacement_iterations: int = F(

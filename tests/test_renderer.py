@@ -215,3 +215,40 @@ def test_foam_whitens_the_water_where_the_frame_has_it():
     sel = foamy[water][brighter]
     assert (sel[:, 0] / sel[:, 2]).mean() > (plain[water][brighter][:, 0]
                                              / plain[water][brighter][:, 2]).mean()
+
+
+@pytest.mark.parametrize("filt", ["box", "gaussian"])
+@pytest.mark.parametrize("roll", [0.0, 25.0, 180.0])
+def test_rows_looking_up_are_exactly_the_rows_whose_rays_all_point_up(filt, roll):
+    cam = Camera(position=(0.0, 5.0, 0.0), yaw=-90.0, pitch=6.0, roll=roll, fov=40.0)
+    rnd = Render(width=64, height=48, samples=4, filter=filt)
+    cp = camera.camera_params(cam, 64, 48)
+    up = camera.rows_looking_up(cp, camera.sample_params(rnd))
+    lowest = np.min([camera.ray_directions(cam, rnd, sample=s)[0][..., 1].min(axis=1)
+                     for s in range(4)], axis=0)
+    assert np.all(lowest[up] > 0.0)  # never a row with a ray that points down
+    if roll == 180.0:
+        assert up[-1] and not up[0]  # upside down: the sky is at the bottom
+    else:
+        assert up[0] and not up[-1]
+    # Conservative by at most the filter's reach: a row whose sampled rays all point up
+    # by more than the change of d.y over that reach (in x and y) is flagged.
+    per_pixel = 2.0 * math.tan(math.radians(20.0)) / 48
+    reach = 1.0 if filt == "box" else 2.0 * camera.GAUSSIAN_SUPPORT * rnd.filter_width
+    assert np.all(up[lowest > 2.0 * reach * per_pixel])
+    assert up.sum() > 10
+
+
+def test_skipping_the_sky_rows_changes_no_pixel(monkeypatch):
+    cfg = config(w=64, h=40, camera=Camera(position=(0.0, 5.0, 0.0), yaw=-90.0, pitch=-2.0,
+                                           fov=40.0), render={"samples": 2})
+    r, img = render(cfg)
+    skipped = r._sky_rows_host.copy()
+    assert 5 < skipped.sum() < 35
+    monkeypatch.setattr(camera, "rows_looking_up",
+                        lambda cp, sp: np.zeros(int(cp.height), dtype=bool))
+    r2, full = render(cfg)
+    assert not r2._sky_rows_host.any()
+    assert np.array_equal(img, full)
+    np.testing.assert_array_equal(r.hits(), r2.hits())
+    np.testing.assert_array_equal(r.march_steps(), r2.march_steps())

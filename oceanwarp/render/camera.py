@@ -232,6 +232,31 @@ def sample_params(render: Render, seed: int = 0) -> SampleParams:
     return s
 
 
+def rows_looking_up(cp: CameraParams, sp: SampleParams, margin: float = 1.0e-5) -> np.ndarray:
+    """Per image row: True where every sample ray of the row points up (d.y > margin |d|).
+
+    The unnormalised ray direction is linear in the continuous pixel position, so its
+    y component is smallest at a corner of the rectangle the row's samples cover (the
+    pixel squares, widened to the Gaussian filter's sample square). Host side, per frame.
+    """
+    r = 0.5
+    if sp.filter == FILTER_GAUSSIAN:
+        r = max(0.5, GAUSSIAN_SUPPORT * float(sp.sigma))
+    w, h = int(cp.width), int(cp.height)
+    f, right, up = (np.array([v[0], v[1], v[2]], dtype=np.float64)
+                    for v in (cp.forward, cp.right, cp.up))
+    tan, aspect = float(cp.tan_half_fov), float(cp.aspect)
+    rows = np.arange(h, dtype=np.float64)
+    lowest = np.full(h, np.inf)
+    for px in (0.5 - r, w - 0.5 + r):
+        sx = (2.0 * px / w - 1.0) * tan * aspect
+        for dpy in (-r, r):
+            sy = (1.0 - 2.0 * (rows + 0.5 + dpy) / h) * tan
+            d = f[None, :] + sx * right[None, :] + sy[:, None] * up[None, :]
+            lowest = np.minimum(lowest, d[:, 1] / np.linalg.norm(d, axis=1))
+    return lowest > margin
+
+
 def project(cam: Camera, width: int, height: int, points, t: float = 0.0) -> np.ndarray:
     """Pixel coordinates (column, row), continuous, of world ``points`` (..., 3).
 

@@ -41,8 +41,12 @@ with side = +1 for a camera above the water and -1 below it, so f > 0 before the
 6. **Refine.** For at most ``render.refine_steps``: a Newton step from the last
    evaluation where it stays in the bracket, else Illinois false position, else
    bisection. A lane is done once the distance to the crossing along the ray,
-   |f| / |df/dt|, is below ``REFINE_TOLERANCE`` (0.5 mm), or once the curvature bound
-   guarantees that the Newton step from the last evaluation lands within it.
+   |f| / |df/dt|, is below the tolerance -- ``REFINE_TOLERANCE`` (0.5 mm), or
+   ``REFINE_PIXELS`` of the pixel footprint where that is larger (far away, where float32
+   cannot resolve 0.5 mm along t either) -- or once the curvature bound guarantees that
+   the Newton step from the last evaluation lands within it. Either test also needs the
+   evaluation's inversion step dg to be short (k |dg|^2 below the tolerance): after a
+   long step the first-order inversion can be off by more than the tolerance.
 
 Heights at a world point need the choppy displacement inverted (x0 + D(x0) = x). Along
 a ray consecutive samples are close, so every evaluation is warm-started from the
@@ -79,8 +83,12 @@ from oceanwarp.render.scene import ObjectParams, trace_objects
 
 wp.set_module_options({"enable_backward": False})
 
-CPU_FLAGS = "-march=native -ffp-contract=fast"
-"""CPU compiler flags of the march kernel: Warp's default plus fused multiply-adds."""
+CPU_FLAGS = ("-march=native -ffp-contract=fast -mllvm=-inline-threshold=9000"
+             " -mllvm=-inline-cold-callsite-threshold=3000 -mllvm=-slp-recursion-max-depth=4")
+"""CPU compiler flags of the march kernel: Warp's default (high inlining thresholds, which
+made the march about 10 % faster: `surface_newton` and the slab test are inlined) plus
+fused multiply-adds. The shading module keeps LLVM's default thresholds, which measured
+about 10 % faster there."""
 CPU_LANES = 8
 """Pixels marched in lock-step by one Warp thread on the CPU."""
 CUDA_LANES = 1
@@ -99,13 +107,15 @@ NEWTON_MIN_JACOBIAN = wp.constant(0.05)
 """Jacobian below which the Newton inversion step falls back to a fixed-point step."""
 REFINE_TOLERANCE = wp.constant(5.0e-4)
 """Distance to the crossing along the ray [m] below which a refined lane stops early."""
+REFINE_PIXELS = wp.constant(1.0 / 1024.0)
+"""... or this fraction of the pixel footprint there, where that is larger [1]."""
 RELAX_AFTER = wp.constant(6)
 """March steps after which a ray accepts sub-pixel crest misses (`CONE_PIXELS`)."""
 CONE_PIXELS = wp.constant(2.0)
 """Relaxed rays may pass this many pixel footprints into a crest [1]."""
 LOD_MARGIN = 1.1
 """Safety factor on the tabulated level residuals and curvatures (sampled maxima) [1]."""
-FADE_PIXELS = 0.5
+FADE_PIXELS = 2.0
 """A finer cascade leaves the march where its height range is this many pixels [1]."""
 CLOSING_MIN = wp.constant(0.05)
 """Floor on |df/dt| in that distance estimate (near-tangent rays are ill-conditioned) [1]."""
@@ -412,7 +422,8 @@ def march_kernel(lanes: int, cascades: int):
     Thread ``tid`` covers row ``row0 + (tid // groups) row_step``, columns
     ``lanes * (tid % groups)`` onward (groups = ceil(width / lanes)). Writes
     ``hits[row, col]`` = (t, x0, z0, status) with (x0, z0) the grid point of the hit,
-    ``object_hits[row, col]`` = (t, id) of the nearest object (id -1 for none), and
+    ``object_hits[row, col]`` = (t, id) of the nearest object (id -1 for none; written only
+    when there are objects), and
     ``steps[row, col]`` = march steps + 2^16 x refinement steps + 2^24 x the group's beam
     steps (statistics for tests and benchmarks).
 
@@ -438,6 +449,7 @@ def march_kernel(lanes: int, cascades: int):
         row0: int,
         row_step: int,
         sample: int,
+        sky_rows: wp.array(dtype=wp.int32),
         hits: wp.array2d(dtype=wp.vec4),
         object_hits: wp.array2d(dtype=wp.vec2),
         steps: wp.array2d(dtype=wp.int32),
@@ -445,6 +457,8 @@ def march_kernel(lanes: int, cascades: int):
         tid = wp.tid()
         groups = (cam.width + wp.static(lanes) - 1) // wp.static(lanes)
         row = row0 + (tid // groups) * row_step
+        if sky_rows[row] != 0:
+            return  # every ray of the row points up from above the slab: no hit
         col0 = (tid % groups) * wp.static(lanes)
         o = cam.origin
         side = mp.side
@@ -496,8 +510,6 @@ def march_kernel(lanes: int, cascades: int):
                     t_obj, obj_id = trace_objects(objects, object_count, o, d, tmax)
                     object_hits[row, col] = wp.vec2(t_obj, float(obj_id))
                     tmax = t_obj
-                else:
-                    object_hits[row, col] = wp.vec2(tmax, -1.0)
                 open_end[k] = int(tmax >= mp.max_distance)
                 t_in, t_out, cross = slab_interval(o[1], d[1], side, mp.h_min, mp.h_max, tmax)
                 if t_out >= t_in:
@@ -752,14 +764,18 @@ def march_kernel(lanes: int, cascades: int):
                                        -1.0)
                 refined[k] = refined[k] + refining
                 # Converged when the distance to the crossing along the ray, |f| / |df/dt|,
-                # is below REFINE_TOLERANCE: that evaluation is the hit (both ends there).
-                close = refining & int(wp.abs(f) < REFINE_TOLERANCE * wp.max(closing,
-                                                                             CLOSING_MIN))
+                # is below the tolerance: that evaluation is the hit (both ends there).
+                tol = wp.max(REFINE_TOLERANCE, REFINE_PIXELS * footprint * te)
+                # Either test trusts f only where the inversion step was short: the first-
+                # order inversion leaves a height error of about k |dg|^2 / 2, which must
+                # be below the tolerance too (a long step's warm start can be far off).
+                exact = int(k_all * (dgx * dgx + dgz * dgz) < tol * wp.max(closing, CLOSING_MIN))
+                close = refining & exact & int(wp.abs(f) < tol * wp.max(closing, CLOSING_MIN))
                 # ... or when the Newton step from it is certain to land within the
                 # tolerance: its error is at most k (f / c)^2 / (2 c) for curvature k.
                 dt_n = f / wp.max(closing, CLOSING_MIN)
-                newton_ok = refining & (1 - close) & int(closing > CLOSING_MIN) & int(
-                    k_all * h2 * dt_n * dt_n < 2.0 * REFINE_TOLERANCE * closing * closing) & int(
+                newton_ok = refining & exact & (1 - close) & int(closing > CLOSING_MIN) & int(
+                    k_all * h2 * dt_n * dt_n < 2.0 * tol * closing * closing) & int(
                     te + dt_n > a) & int(te + dt_n < b)
                 t_fin = wp.where(newton_ok != 0, te + dt_n, te)
                 close = close | newton_ok
@@ -852,13 +868,21 @@ def march_params(frame: OceanFrame, render, bounds: SurfaceBounds, side: float,
 
 def launch_march(cam, sp, mp, fields, objects, object_count, hits, object_hits, steps,
                  row0: int, rows: int, sample: int, *, device, lanes: int | None = None,
-                 row_step: int = 1):
+                 row_step: int = 1, sky_rows=None):
     """March rows row0 + i row_step, i < rows, of one sample into ``hits``, ``object_hits``
-    and ``steps``."""
+    and ``steps``.
+
+    ``sky_rows`` (int32 per image row, optional) marks rows the kernel skips, leaving
+    their outputs untouched: only for rows whose every ray points up from above the slab
+    with no scene objects (`Renderer` computes them with `camera.rows_looking_up`), where
+    the march would find nothing.
+    """
     if rows <= 0:
         return
     lanes = lanes_for(device) if lanes is None else lanes
     groups = (cam.width + lanes - 1) // lanes
+    if sky_rows is None:
+        sky_rows = wp.zeros(int(cam.height), dtype=wp.int32, device=device)
     wp.launch(march_kernel(lanes, int(mp.cascades)), dim=rows * groups,
               inputs=[cam, sp, mp, fields, objects, int(object_count), int(row0), int(row_step),
-                      int(sample), hits, object_hits, steps], device=device)
+                      int(sample), sky_rows, hits, object_hits, steps], device=device)

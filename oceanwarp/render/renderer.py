@@ -83,7 +83,9 @@ from oceanwarp.render import brdf, camera, raymarch, scene, sky, tonemap
 from oceanwarp.schema import Config
 
 CPU_FLAGS = "-march=native -ffp-contract=fast"
-"""CPU compiler flags of the shading kernels: Warp's default plus fused multiply-adds."""
+"""CPU compiler flags of the shading kernels: host CPU features with LLVM's default
+inlining (Warp's higher thresholds measured about 10 % slower here; see `raymarch`) plus
+fused multiply-adds."""
 wp.set_module_options({"enable_backward": False, "cpu_compiler_flags": CPU_FLAGS})
 
 DAYLIGHT_EXPOSURE_EV = math.log2(sky.SOLAR_ILLUMINANCE_LUX / (1.2 * 2.0**15))
@@ -448,6 +450,7 @@ def shade_kernel(
     object_count: int,
     hits: wp.array2d(dtype=wp.vec4),
     object_hits: wp.array2d(dtype=wp.vec2),
+    sky_rows: wp.array(dtype=wp.int32),
     row0: int,
     row_step: int,
     sample: int,
@@ -464,11 +467,15 @@ def shade_kernel(
     px, py, w = camera.pixel_sample(sp, col, row, sample)
     d = camera.primary_ray(cam, px, py)
     o = cam.origin
-    hit = hits[row, col]
-    oh = object_hits[row, col]
+    hit = wp.vec4(-1.0, 0.0, 0.0, float(raymarch.HIT_NONE))
+    if sky_rows[row] == 0:  # the march skipped the rows that only see the sky
+        hit = hits[row, col]
     t = hit[0]
     status = int(hit[3])
     color = wp.vec3(0.0)
+    oh = wp.vec2(t, -1.0)
+    if object_count > 0:  # the march writes object hits only where there are objects
+        oh = object_hits[row, col]
     oid = int(oh[1])
     solid = True
     if oid >= 0 and (status == raymarch.HIT_NONE or oh[0] < t):
@@ -495,13 +502,18 @@ def shade_kernel(
             color = wp.cw_mul(color, tr) + wp.cw_mul(_deep_color(sh, sh.sun_dir[1]),
                                                      wp.vec3(1.0) - tr)
 
-    acc = wp.vec4(color[0] * w, color[1] * w, color[2] * w, w)
-    if sample > 0:
-        acc = acc + accum[row, col]
-    accum[row, col] = acc
-    if sample == sp.samples - 1:
-        inv = 1.0 / wp.max(acc[3], 1.0e-30)
-        out[row, col] = wp.vec3(acc[0] * inv, acc[1] * inv, acc[2] * inv)
+    if sp.samples == 1:
+        # One sample sits at the pixel centre with weight 1: no accumulation (saves the
+        # memory traffic of ``accum``).
+        out[row, col] = color
+    else:
+        acc = wp.vec4(color[0] * w, color[1] * w, color[2] * w, w)
+        if sample > 0:
+            acc = acc + accum[row, col]
+        accum[row, col] = acc
+        if sample == sp.samples - 1:
+            inv = 1.0 / wp.max(acc[3], 1.0e-30)
+            out[row, col] = wp.vec3(acc[0] * inv, acc[1] * inv, acc[2] * inv)
 
 
 # ----------------------------------------------------------------------------- host
@@ -587,6 +599,8 @@ class Renderer:
         self._hits = wp.empty(shape, dtype=wp.vec4, device=self.device)
         self._object_hits = wp.empty(shape, dtype=wp.vec2, device=self.device)
         self._steps = wp.empty(shape, dtype=wp.int32, device=self.device)
+        self._sky_rows = wp.zeros(self.height, dtype=wp.int32, device=self.device)
+        self._sky_rows_host = np.zeros(self.height, dtype=bool)
         self._accum = wp.empty(shape, dtype=wp.vec4, device=self.device)
         self._out = wp.empty(shape, dtype=wp.vec3, device=self.device)
         # Page-locked host copy of the image on a GPU: one DMA per frame instead of a
@@ -690,6 +704,14 @@ class Renderer:
         bounds = raymarch.surface_bounds(frame, self._pyramid)
         mp = raymarch.march_params(frame, r, bounds, side, cam.pixel_angle)
         sh = self._shade_params(frame, side, self._variance)
+        # Rows whose every ray points up from above the march slab, with no objects to
+        # hit, see only the sky: the march skips them and shading reads no hits there.
+        sky_rows = np.zeros(self.height, dtype=bool)
+        if side > 0.0 and self.objects.count == 0 and origin[1] > mp.h_max:
+            sky_rows = camera.rows_looking_up(cam, self.sample_params)
+        if not np.array_equal(sky_rows, self._sky_rows_host):
+            self._sky_rows.assign(sky_rows.astype(np.int32))
+            self._sky_rows_host = sky_rows
         return cam, mp, sh
 
     def _band(self, cam, mp, sh, fields, row0: int, rows: int, row_step: int) -> None:
@@ -698,13 +720,14 @@ class Renderer:
         for s in range(self.sample_params.samples):
             raymarch.launch_march(cam, self.sample_params, mp, fields, objs.array, objs.count,
                                   self._hits, self._object_hits, self._steps, row0, rows, s,
-                                  device=dev, lanes=self.lanes, row_step=row_step)
+                                  device=dev, lanes=self.lanes, row_step=row_step,
+                                  sky_rows=self._sky_rows)
             wp.launch(shade_kernel, dim=(rows, self.width),
                       inputs=[cam, self.sample_params, sh, self.sky, self.sky_table,
                               self._pyramid.data,
                               self._pyramid.offsets, self._variance[0], objs.array,
-                              objs.count, self._hits, self._object_hits, row0, row_step, s,
-                              self._accum, self._out], device=dev)
+                              objs.count, self._hits, self._object_hits, self._sky_rows,
+                              row0, row_step, s, self._accum, self._out], device=dev)
 
     def _load_kernels(self, cascades: int) -> None:
         """Compile/load the march and shading modules once, before any thread launches
@@ -741,15 +764,23 @@ class Renderer:
 
     def march_steps(self) -> np.ndarray:
         """(march, refinement, beam) steps per pixel of the last sample rendered (stats)."""
-        s = self._steps.numpy()
+        s = np.array(self._steps.numpy(), copy=True)
+        s[self._sky_rows_host] = 0
         return np.stack([s & 0xFFFF, (s >> 16) & 0xFF, s >> 24], axis=-1)
 
     def hits(self) -> np.ndarray:
         """(t, x0, z0, status) per pixel of the last sample rendered (`raymarch`)."""
-        return np.array(self._hits.numpy(), copy=True)
+        h = np.array(self._hits.numpy(), copy=True)
+        h[self._sky_rows_host] = (-1.0, 0.0, 0.0, float(raymarch.HIT_NONE))
+        return h
 
     def object_hits(self) -> np.ndarray:
         """(t, object index or -1) per pixel of the last sample rendered."""
+        if self.objects.count == 0:
+            none = np.empty((self.height, self.width, 2), dtype=np.float32)
+            none[..., 0] = self.cfg.render.max_distance
+            none[..., 1] = -1.0
+            return none
         return np.array(self._object_hits.numpy(), copy=True)
 
     def display(self, linear: np.ndarray) -> np.ndarray:
