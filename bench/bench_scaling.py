@@ -2,9 +2,11 @@
 
     python bench/bench_scaling.py [--json PATH]
 
-Renders the same short 640x360 sequence of configs/default.yaml three ways, each in a
-fresh `oceanwarp render` process (so process start and kernel loading count, as
-for a user): 1 worker x 1 thread, 1 worker x all threads, all workers x 1 thread.
+Renders the same sequence of configs/default.yaml (48 frames at 1280x720, the issue's
+measure; --quick: 8 frames at 640x360) three ways, each in a fresh `oceanwarp render`
+process (so process start and kernel loading count, as for a user): 1 worker x 1
+thread, 1 worker x all threads (the row bands of each frame), and all workers x 1
+thread (frames across processes, the default for a sequence).
 """
 
 from __future__ import annotations
@@ -21,10 +23,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _render(frames: int, workers: int, threads: int, out: Path) -> float:
+def _render(frames: int, workers: int, threads: int, out: Path, size) -> float:
     cmd = [sys.executable, "-m", "oceanwarp", "render", str(ROOT / "configs" / "default.yaml"),
            "-o", str(out), "-q", "--workers", str(workers), "--threads", str(threads),
-           "--set", "render.width=640", "--set", "render.height=360",
+           "--set", f"render.width={size[0]}", "--set", f"render.height={size[1]}",
            "--set", f"animation.frames={frames}", "--set", "output.exr=false"]
     t = time.perf_counter()
     subprocess.run(cmd, check=True, cwd=ROOT)
@@ -33,17 +35,18 @@ def _render(frames: int, workers: int, threads: int, out: Path) -> float:
 
 def run(quick: bool = False) -> dict:
     cores = os.cpu_count() or 1
-    frames = 8 if quick else 24
-    res = {"frames": frames, "cores": cores}
+    frames = 8 if quick else 48
+    size = (640, 360) if quick else (1280, 720)
+    res = {"frames": frames, "cores": cores, "width": size[0], "height": size[1]}
     with tempfile.TemporaryDirectory() as tmp:
         for label, w, t in (("1 worker x 1 thread", 1, 1),
                             (f"1 worker x {cores} threads", 1, cores),
                             (f"{cores} workers x 1 thread", cores, 1)):
-            _render(w, w, t, Path(tmp) / "warm")  # compile this variant outside the timing
-            s = _render(frames, w, t, Path(tmp) / label.replace(" ", "_"))
+            _render(w, w, t, Path(tmp) / "warm", size)  # compile outside the timing
+            s = _render(frames, w, t, Path(tmp) / label.replace(" ", "_"), size)
             res[label] = {"seconds": s, "fps": frames / s}
     base = res["1 worker x 1 thread"]["fps"]
-    print(f"{frames} frames 640x360, configs/default.yaml, {cores} cores")
+    print(f"{frames} frames {size[0]}x{size[1]}, configs/default.yaml, {cores} cores")
     for k, v in res.items():
         if isinstance(v, dict):
             eff = v["fps"] / base / (1 if k.startswith("1 worker x 1") else cores)
