@@ -228,3 +228,39 @@ def test_surface_bounds_and_newton_surface():
     lo, hi = b.slab(2)
     assert lo <= h.min(axis=(1, 2)).sum() and hi >= h.max(axis=(1, 2)).sum()
     assert b.slope_rms[0] > 0.1 and b.slope_rms[1] == 0.0
+
+
+def _world_slope_np(f):
+    a, b, d = 1.0 + f[..., 5], f[..., 7], 1.0 + f[..., 6]
+    det = a * d - b * b
+    det = np.where(np.abs(det) > 1e-3, det, 1e-3)
+    return np.stack([(d * f[..., 3] - b * f[..., 4]) / det,
+                     (a * f[..., 4] - b * f[..., 3]) / det], axis=-1)
+
+
+def test_surface_bounds_match_numpy_and_do_not_depend_on_the_chunking(monkeypatch):
+    frame = sampling.analytic_frame([(0.7, 2, 1, 0.3), (0.2, -3, 5, 1.0)], patch_size=PATCH,
+                                    n=64, choppiness=1.0, cascades=2)
+    pyramid = sampling.FieldPyramid(2, 64)
+    pyramid.update(frame)
+    b = raymarch.surface_bounds(frame, pyramid)
+    # Curvature bound: the largest change of world slope per metre between neighbours.
+    f = frame.fields.numpy().astype(np.float64)
+    texel = PATCH / 64
+    g = _world_slope_np(f)
+    for c in range(2):
+        fx, fz = np.roll(f[c], -1, axis=1), np.roll(f[c], -1, axis=0)
+        lx = np.hypot(texel + fx[..., 0] - f[c, ..., 0], fx[..., 2] - f[c, ..., 2])
+        lz = np.hypot(fz[..., 0] - f[c, ..., 0], texel + fz[..., 2] - f[c, ..., 2])
+        kx = np.linalg.norm(np.roll(g[c], -1, axis=1) - g[c], axis=-1) / lx
+        kz = np.linalg.norm(np.roll(g[c], -1, axis=0) - g[c], axis=-1) / lz
+        assert b.curvature[c] == pytest.approx(max(kx.max(), kz.max()), rel=1e-4)
+    assert b.curvature[0] > 0.1
+    # Every chunk size gives the same tables (one thread per row was the old layout).
+    for chunk in (1, 7, 64):
+        monkeypatch.setattr(raymarch, "BOUNDS_CHUNK", chunk)
+        other = raymarch.surface_bounds(frame, pyramid)
+        for name in ("h_min", "h_max", "curvature", "lod_residual", "lod_curvature"):
+            np.testing.assert_array_equal(getattr(other, name), getattr(b, name), err_msg=name)
+        np.testing.assert_allclose(other.slope_rms, b.slope_rms, rtol=1e-5)
+    assert np.all(np.diff(b.lod_residual) >= 0) and b.lod_residual[-1] > 0.0

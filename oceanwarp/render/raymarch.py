@@ -212,11 +212,17 @@ def _world_slope(s: Vec8):
     return wp.vec2((d * s[F_HX] - b * s[F_HZ]) * inv, (a * s[F_HZ] - b * s[F_HX]) * inv)
 
 
+BOUNDS_CHUNK = 16
+"""Texels of a row that one thread of the bounds kernels reduces: (cascade, row, chunk)
+threads keep a GPU busy (one thread per row left an H100 at 1.6 ms for N = 512)."""
+
+
 @wp.kernel
-def _bounds_kernel(fields: wp.array3d(dtype=Vec8), patches: wp.vec4,
+def _bounds_kernel(fields: wp.array3d(dtype=Vec8), patches: wp.vec4, chunk: int,
                    out: wp.array2d(dtype=float)):
-    """Per (cascade, row): min h, max h, sum of squared slopes, largest slope change / m."""
-    c, j = wp.tid()
+    """Per (cascade, row, chunk of columns): min h, max h, sum of squared slopes, largest
+    slope change per metre."""
+    c, j, k = wp.tid()
     n = fields.shape[2]
     texel = patches[c] / float(n)
     jn = (j + 1) % n
@@ -224,7 +230,7 @@ def _bounds_kernel(fields: wp.array3d(dtype=Vec8), patches: wp.vec4,
     hi = wp.float32(-1.0e30)
     s2 = wp.float32(0.0)
     kappa = wp.float32(0.0)
-    for i in range(n):
+    for i in range(k * chunk, wp.min((k + 1) * chunk, n)):
         s = fields[c, j, i]
         lo = wp.min(lo, s[F_H])
         hi = wp.max(hi, s[F_H])
@@ -238,42 +244,47 @@ def _bounds_kernel(fields: wp.array3d(dtype=Vec8), patches: wp.vec4,
         kx = wp.length(_world_slope(sx) - g) / wp.max(lx, 1.0e-6)
         kz = wp.length(_world_slope(sz) - g) / wp.max(lz, 1.0e-6)
         kappa = wp.max(kappa, wp.max(kx, kz))
-    out[c * n + j, 0] = lo
-    out[c * n + j, 1] = hi
-    out[c * n + j, 2] = s2
-    out[c * n + j, 3] = kappa
+    row = (c * n + j) * ((n + chunk - 1) // chunk) + k
+    out[row, 0] = lo
+    out[row, 1] = hi
+    out[row, 2] = s2
+    out[row, 3] = kappa
 
 
 @wp.kernel
 def _lod_kernel(data: wp.array(dtype=Vec8), offsets: wp.array(dtype=wp.int32), n: int,
-                levels: int, patch: float, out: wp.array3d(dtype=float)):
-    """Per (level, row of level 0): height residual to level 0, and that level's curvature.
+                levels: int, patch: float, chunks: int, out: wp.array3d(dtype=float)):
+    """Per (level, row of level 0, chunk of columns): height residual to level 0, and that
+    level's curvature.
 
     The residual is sampled on every second texel of every second row of level 0.
     """
-    lv, j = wp.tid()
+    lv, j, k = wp.tid()
     texel0 = patch / float(n)
     e = wp.float32(0.0)
     if j % 2 == 0:
-        for i in range(0, n, 2):
-            h0 = data[offsets[0] + j * n + i][F_H]
-            hl = sample_pyramid(data, offsets, n, levels, 0, patch, float(i) * texel0,
-                                float(j) * texel0, float(lv))[F_H]
-            e = wp.max(e, wp.abs(h0 - hl))
+        span = (n + chunks - 1) // chunks
+        for i in range(k * span, wp.min((k + 1) * span, n)):
+            if i % 2 == 0:
+                h0 = data[offsets[0] + j * n + i][F_H]
+                hl = sample_pyramid(data, offsets, n, levels, 0, patch, float(i) * texel0,
+                                    float(j) * texel0, float(lv))[F_H]
+                e = wp.max(e, wp.abs(h0 - hl))
     kappa = wp.float32(0.0)
     nl = n >> lv
     if j < nl:
         base = offsets[lv]
         texel = patch / float(nl)
         jn = (j + 1) % nl
-        for i in range(nl):
+        span_l = (nl + chunks - 1) // chunks
+        for i in range(k * span_l, wp.min((k + 1) * span_l, nl)):
             s = data[base + j * nl + i]
             g = _world_slope(s)
             kx = wp.length(_world_slope(data[base + j * nl + (i + 1) % nl]) - g)
             kz = wp.length(_world_slope(data[base + jn * nl + i]) - g)
             kappa = wp.max(kappa, wp.max(kx, kz) / texel)
-    out[lv, j, 0] = e
-    out[lv, j, 1] = kappa
+    out[lv, j * chunks + k, 0] = e
+    out[lv, j * chunks + k, 1] = kappa
 
 
 def surface_bounds(frame: OceanFrame, pyramid: FieldPyramid | None = None) -> SurfaceBounds:
@@ -283,17 +294,21 @@ def surface_bounds(frame: OceanFrame, pyramid: FieldPyramid | None = None) -> Su
     the residual and the curvature of every filtered level (relaxed far-field steps).
     """
     c, n = frame.fields.shape[0], frame.fields.shape[1]
-    rows = wp.empty((c * n, 4), dtype=float, device=frame.device)
-    wp.launch(_bounds_kernel, dim=(c, n), inputs=[frame.fields, patch_vector(frame), rows],
-              device=frame.device)
-    r = rows.numpy().reshape(c, n, 4)
-    lod_residual = lod_curvature = None
+    chunk = min(BOUNDS_CHUNK, n)
+    chunks = (n + chunk - 1) // chunk
+    rows = wp.empty((c * n * chunks, 4), dtype=float, device=frame.device)
+    wp.launch(_bounds_kernel, dim=(c, n, chunks),
+              inputs=[frame.fields, patch_vector(frame), chunk, rows], device=frame.device)
+    lod = None
     if pyramid is not None:
         levels = min(pyramid.levels, MAX_LOD)
-        lod = wp.empty((levels, n, 2), dtype=float, device=frame.device)
-        wp.launch(_lod_kernel, dim=(levels, n),
+        lod = wp.empty((levels, n * chunks, 2), dtype=float, device=frame.device)
+        wp.launch(_lod_kernel, dim=(levels, n, chunks),
                   inputs=[pyramid.data, pyramid.offsets, n, pyramid.levels,
-                          float(frame.patch_sizes[0]), lod], device=frame.device)
+                          float(frame.patch_sizes[0]), chunks, lod], device=frame.device)
+    r = rows.numpy().reshape(c, n * chunks, 4)  # one wait for both kernels
+    lod_residual = lod_curvature = None
+    if lod is not None:
         table = lod.numpy().max(axis=1).astype(np.float64)
         lod_residual = np.maximum.accumulate(table[:, 0]) * LOD_MARGIN
         lod_curvature = np.minimum.accumulate(table[:, 1]) * LOD_MARGIN
