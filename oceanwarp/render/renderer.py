@@ -601,6 +601,8 @@ class Renderer:
         self._steps = wp.empty(shape, dtype=wp.int32, device=self.device)
         self._sky_rows = wp.zeros(self.height, dtype=wp.int32, device=self.device)
         self._sky_rows_host = np.zeros(self.height, dtype=bool)
+        self._sky_rows_key = None
+        self._sky_rows_up = self._sky_rows_host
         self._accum = wp.empty(shape, dtype=wp.vec4, device=self.device)
         self._out = wp.empty(shape, dtype=wp.vec3, device=self.device)
         # Page-locked host copy of the image on a GPU: one DMA per frame instead of a
@@ -627,6 +629,21 @@ class Renderer:
 
     # -- per frame -----------------------------------------------------------------
 
+    @functools.cached_property
+    def _optics(self):
+        """(flat-sea Fresnel reflectance of the sun, absorption [1/m]): fixed per config."""
+        w = self.cfg.water
+        sun_mu = max(math.sin(math.radians(self.cfg.sun.elevation)), 0.0)
+        sun_fresnel = float(brdf.fresnel_dielectric_np(np.array([sun_mu]),
+                                                       np.array([float(w.ior)]))[0])
+        if w.absorption is not None:
+            absorption = np.asarray(w.absorption, dtype=np.float64)
+        else:
+            from oceanwarp.render import optics
+
+            absorption = optics.effective_absorption_rgb()
+        return sun_fresnel, absorption
+
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
         w = cfg.water
@@ -640,17 +657,9 @@ class Renderer:
         sh.sky_irradiance = wp.vec3(*self.sky_irradiance.astype(np.float32))
         sh.ior = float(w.ior)
         sh.fresnel_albedo = _fresnel_albedo(float(w.ior))
-        sun_mu = max(math.sin(math.radians(cfg.sun.elevation)), 0.0)
-        sh.sun_fresnel = float(brdf.fresnel_dielectric_np(np.array([sun_mu]),
-                                                          np.array([float(w.ior)]))[0])
+        sh.sun_fresnel, absorption = self._optics
         sh.seabed_albedo = wp.vec3(*SEABED_ALBEDO)
         sh.alpha = float(w.roughness) ** 2
-        if w.absorption is not None:
-            absorption = np.asarray(w.absorption, dtype=np.float64)
-        else:
-            from oceanwarp.render import optics
-
-            absorption = optics.effective_absorption_rgb()
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
         sh.scatter = wp.vec3(*w.scatter_color)
         sh.k_crest = float(w.sss_crest)
@@ -697,18 +706,29 @@ class Renderer:
         r = self.cfg.render
         march_count = min(int(r.march_cascades), c)
         origin = np.array([cam.origin[0], cam.origin[1], cam.origin[2]], dtype=np.float64)
-        h_eye = float(heights_at(frame, origin[0:1], origin[2:3],
-                                 iterations=max(int(r.displacement_iterations), 1),
-                                 cascades=march_count)[0])
-        side = 1.0 if origin[1] >= h_eye else -1.0
         bounds = raymarch.surface_bounds(frame, self._pyramid)
+        lo, hi = bounds.slab(march_count)
+        if lo <= origin[1] <= hi:
+            # Inside the slab of the march surface: which side of it is the eye on? (A
+            # query, and on a GPU a wait for it; outside the slab the answer is known.)
+            h_eye = float(heights_at(frame, origin[0:1], origin[2:3],
+                                     iterations=max(int(r.displacement_iterations), 1),
+                                     cascades=march_count)[0])
+            side = 1.0 if origin[1] >= h_eye else -1.0
+        else:
+            side = 1.0 if origin[1] > hi else -1.0
         mp = raymarch.march_params(frame, r, bounds, side, cam.pixel_angle)
         sh = self._shade_params(frame, side, self._variance)
         # Rows whose every ray points up from above the march slab, with no objects to
         # hit, see only the sky: the march skips them and shading reads no hits there.
         sky_rows = np.zeros(self.height, dtype=bool)
         if side > 0.0 and self.objects.count == 0 and origin[1] > mp.h_max:
-            sky_rows = camera.rows_looking_up(cam, self.sample_params)
+            key = tuple(float(x) for v in (cam.forward, cam.right, cam.up) for x in v) + (
+                float(cam.tan_half_fov), float(cam.aspect))
+            if key != self._sky_rows_key:
+                self._sky_rows_key = key
+                self._sky_rows_up = camera.rows_looking_up(cam, self.sample_params)
+            sky_rows = self._sky_rows_up
         if not np.array_equal(sky_rows, self._sky_rows_host):
             self._sky_rows.assign(sky_rows.astype(np.int32))
             self._sky_rows_host = sky_rows
