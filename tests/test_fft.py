@@ -92,8 +92,31 @@ def test_scale_one_is_n_squared_times_numpy():
     assert rel_err(got, 0.5 * n * n * reference(x)) < TOL
 
 
+@pytest.mark.parametrize("n", [16, 32, 128, 512])
+@pytest.mark.parametrize("scale", [None, 1.0])
+def test_stage_parallel_cuda_algorithm(n, scale):
+    """algorithm="stages" (one launch per Stockham stage: the CUDA default), run here on
+    the CPU, against numpy, with the planes' transposed orientation and the scale."""
+    x = random_spectrum((3, n, n), seed=n)
+    plan = InverseFFT2D(n, batch=3, algorithm="stages", scale=scale)
+    assert plan.algorithm == "stages" and plan.lanes == 1 and plan.pitch == n
+    plan.load(x)
+    plan.execute()
+    ref = reference(x) * (1.0 if scale is None else n * n)
+    out = plan.out_re.numpy()[:, :n, :n] + 1j * plan.out_im.numpy()[:, :n, :n]
+    assert rel_err(out, ref.transpose(0, 2, 1)) < TOL
+    assert rel_err(plan.numpy(), ref) < TOL
+    # Both algorithms of the same transform agree to float32 rounding.
+    strips = InverseFFT2D(n, batch=3, scale=scale)
+    strips.load(x)
+    strips.execute()
+    assert rel_err(plan.numpy(), strips.numpy()) < TOL
+    with pytest.raises(ValueError, match="algorithm"):
+        InverseFFT2D(n, algorithm="radix3")
+
+
 def test_one_lane_cuda_code_path():
-    """lanes=1 is the CUDA code path (one Warp thread per column), run here on the CPU."""
+    """lanes=1 is one Warp thread per column (the strips algorithm on CUDA), run here."""
     n = 128
     x = random_spectrum((2, n, n), seed=5)
     plan = InverseFFT2D(n, batch=2, lanes=1)

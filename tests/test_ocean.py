@@ -441,3 +441,24 @@ def test_make_ocean_picks_the_model():
     assert isinstance(make_ocean(make_cfg(resolution=32, cascades=1)), OceanSimulation)
     noise = make_ocean(make_cfg(resolution=32, cascades=1, model="noise"))
     assert type(noise).__name__ == "NoiseOcean"
+
+
+def test_the_cuda_fft_algorithm_gives_the_same_ocean(monkeypatch):
+    """The stage-parallel FFT that CUDA devices use, run here on the CPU, gives the same
+    fields and foam as the CPU's strip FFT (to float32 rounding)."""
+    import functools
+
+    from oceanwarp.ocean import fft
+
+    cfg = make_cfg(resolution=64, cascades=2, choppiness=1.2,
+                   spectrum={"wind_speed": 14.0}, foam={"threshold": 0.9})
+    strips_f, strips_foam = fields_of(OceanSimulation(cfg, threads=1), 3.0, history=True)
+    monkeypatch.setattr(fft, "InverseFFT2D", functools.partial(fft.InverseFFT2D,
+                                                               algorithm="stages"))
+    sim = OceanSimulation(cfg, threads=1)
+    assert sim._fft.algorithm == "stages"
+    stages_f, stages_foam = fields_of(sim, 3.0, history=True)
+    scale = np.abs(strips_f).max(axis=(0, 1, 2))
+    assert np.all(np.abs(stages_f - strips_f).max(axis=(0, 1, 2)) <= 1e-4 * scale + 1e-7)
+    np.testing.assert_allclose(stages_foam, strips_foam, atol=1e-3)
+    assert strips_foam.max() > 0.05  # the foam history really ran

@@ -327,6 +327,59 @@ class _Tables:
 
 
 # ---------------------------------------------------------------------------------------
+# The stage-parallel algorithm (CUDA): one launch per radix-2 Stockham stage
+# ---------------------------------------------------------------------------------------
+
+
+@wp.kernel
+def stockham_radix2_stage(src_re: wp.array3d(dtype=wp.float32),
+                          src_im: wp.array3d(dtype=wp.float32),
+                          dst_re: wp.array3d(dtype=wp.float32),
+                          dst_im: wp.array3d(dtype=wp.float32),
+                          tw_re: wp.array(dtype=wp.float32), tw_im: wp.array(dtype=wp.float32),
+                          n: int, log_s: int, scale: float):
+    """Stage ``log_s`` of a radix-2 Stockham autosort inverse DFT down axis 1 (rows).
+
+    Thread (b, t, c), t < n/2: with stride s = 2^log_s and half-length m = n / 2s of the
+    sub-transforms, p = t / s, q = t mod s and w = exp(+2 pi i p s / n),
+    dst[q + s 2p] = a + b and dst[q + s (2p + 1)] = (a - b) w for a = src[q + s p],
+    b = src[q + s (p + m)] (Stockham 1966; the layout of OTFFT's `fft0`). After log2 n
+    stages the transform is in natural order. Column c is the fastest thread index, so a
+    warp reads and writes contiguous rows.
+    """
+    b, t, c = wp.tid()
+    s = 1 << log_s
+    m = n >> (log_s + 1)
+    p = t >> log_s
+    q = t & (s - 1)
+    ia = q + s * p
+    ib = ia + s * m
+    ar = src_re[b, ia, c]
+    ai = src_im[b, ia, c]
+    br = src_re[b, ib, c]
+    bi = src_im[b, ib, c]
+    k = p << log_s
+    wr = tw_re[k]
+    wi = tw_im[k]
+    dr = ar - br
+    di = ai - bi
+    o0 = q + s * (2 * p)
+    dst_re[b, o0, c] = (ar + br) * scale
+    dst_im[b, o0, c] = (ai + bi) * scale
+    dst_re[b, o0 + s, c] = (dr * wr - di * wi) * scale
+    dst_im[b, o0 + s, c] = (dr * wi + di * wr) * scale
+
+
+@wp.kernel
+def transpose_planes(src_re: wp.array3d(dtype=wp.float32), src_im: wp.array3d(dtype=wp.float32),
+                     dst_re: wp.array3d(dtype=wp.float32), dst_im: wp.array3d(dtype=wp.float32)):
+    """dst[b, c, r] = src[b, r, c]."""
+    b, r, c = wp.tid()
+    dst_re[b, c, r] = src_re[b, r, c]
+    dst_im[b, c, r] = src_im[b, r, c]
+
+
+# ---------------------------------------------------------------------------------------
 # Thin launch wrappers: one per kernel, each taking ``device=``
 # ---------------------------------------------------------------------------------------
 
@@ -362,6 +415,21 @@ def fft_columns_dit(
     kernel = _kernels(tables.lanes).fft_columns_dit
     inputs = [re, im, tables.re, tables.im, tables.n, tables.log2n, strips, first]
     return _launch(kernel, count, inputs, device, record)
+
+
+def stockham_stage(src, dst, tables: _Tables, batch: int, log_s: int, scale: float, *,
+                   device, record: bool = False):
+    """One `stockham_radix2_stage` from planes ``src = (re, im)`` into ``dst``."""
+    n = tables.n
+    return wp.launch(stockham_radix2_stage, dim=(batch, n // 2, n),
+                     inputs=[*src, *dst, tables.re, tables.im, n, int(log_s), float(scale)],
+                     device=device, record_cmd=record)
+
+
+def transpose(src, dst, batch: int, n: int, *, device, record: bool = False):
+    """`transpose_planes` of the leading n x n block of planes ``src`` into ``dst``."""
+    return wp.launch(transpose_planes, dim=(batch, n, n), inputs=[*src, *dst], device=device,
+                     record_cmd=record)
 
 
 # ---------------------------------------------------------------------------------------
@@ -445,8 +513,13 @@ class InverseFFT2D:
             costs more than it saves). Capped at the number of strips; ignored on CUDA.
             Results are bit-identical for every thread count.
         lanes: columns per Warp thread, a power of two <= min(n, 32); ``None`` means 32 on
-            the CPU (at most ``n``) and 1 on CUDA. A tuning and testing knob (``lanes=1`` on the
-            CPU runs the CUDA code path); results agree to float32 rounding.
+            the CPU (at most ``n``) and 1 on CUDA. A tuning and testing knob; results agree
+            to float32 rounding.
+        algorithm: ``"strips"`` (the two column passes above, each thread a whole column
+            strip: the CPU default) or ``"stages"`` (one launch per radix-2 Stockham stage,
+            a thread per butterfly, 2 log2 n + 1 launches: the CUDA default, where one
+            thread per column left an H100 nearly idle, 1.2 ms for 12 planes of 512^2).
+            Both run on either device; results agree to float32 rounding.
 
     Attributes:
         n, batch, pitch, device, scale, lanes, threads (the number actually used).
@@ -466,6 +539,7 @@ class InverseFFT2D:
         threads: int | None = None,
         *,
         lanes: int | None = None,
+        algorithm: str | None = None,
     ):
         self.n = _check_size(n)
         if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
@@ -487,6 +561,13 @@ class InverseFFT2D:
                 f"lanes must be a power of two <= min(n, {CPU_LANES}) = "
                 f"{min(self.n, CPU_LANES)}, got {lanes!r}"
             )
+        if algorithm is None:
+            algorithm = "stages" if self.device.is_cuda else "strips"
+        if algorithm not in ("strips", "stages"):
+            raise ValueError(f"algorithm must be 'strips' or 'stages', got {algorithm!r}")
+        self.algorithm = algorithm
+        if algorithm == "stages":
+            lanes = 1
         self.lanes = lanes = int(lanes)
         # Pad rows by one strip so that the pitch is not a power of two (cache aliasing).
         self.pitch = self.n + (lanes if lanes > 1 else 0)
@@ -503,6 +584,10 @@ class InverseFFT2D:
 
         units = self.batch * self.strips
         self.threads = 1 if self.device.is_cuda else min(int(threads), units)
+        if algorithm == "stages":
+            self.threads = 1
+            self._phases = [self._record_stages()]
+            return
         # Blocks of strips, recorded once; threads claim them one by one, so a thread whose
         # core is busy with something else takes fewer.
         blocks = 1 if self.threads == 1 else min(units, self.threads * BLOCKS_PER_THREAD)
@@ -518,6 +603,27 @@ class InverseFFT2D:
             return plane
         b, n, pitch = plane.shape
         return plane.reshape((b, n, pitch // self.lanes, self.lanes)).view(lane_type)
+
+    def _record_stages(self) -> list:
+        """Launches of the stage-parallel transform: Stockham stages down the columns,
+        a transpose, Stockham stages again (the result is left transposed, as with strips);
+        the planes alternate between the input and output pair, ending in the output."""
+        log2n = self._tables.log2n
+        a, b = (self.re, self.im), (self.out_re, self.out_im)
+        dev, batch, tables = self.device, self.batch, self._tables
+        commands = []
+        for k in range(log2n):
+            commands.append(stockham_stage(a, b, tables, batch, k, 1.0, device=dev, record=True))
+            a, b = b, a
+        commands.append(transpose(a, b, batch, self.n, device=dev, record=True))
+        a, b = b, a
+        for k in range(log2n):
+            scale = self.scale if k == log2n - 1 else 1.0
+            commands.append(stockham_stage(a, b, tables, batch, k, scale, device=dev,
+                                           record=True))
+            a, b = b, a
+        assert a[0] is self.out_re  # 2 log2 n + 1 moves: an odd count ends in the output
+        return commands
 
     def _record(self, views, first: int, count: int, phase: int):
         re, im, out_re, out_im = views
