@@ -238,7 +238,7 @@ def _world_slope_np(f):
                      (a * f[..., 4] - b * f[..., 3]) / det], axis=-1)
 
 
-def test_surface_bounds_match_numpy_and_do_not_depend_on_the_chunking(monkeypatch):
+def test_surface_bounds_match_numpy_and_do_not_depend_on_the_chunking():
     frame = sampling.analytic_frame([(0.7, 2, 1, 0.3), (0.2, -3, 5, 1.0)], patch_size=PATCH,
                                     n=64, choppiness=1.0, cascades=2)
     pyramid = sampling.FieldPyramid(2, 64)
@@ -256,10 +256,9 @@ def test_surface_bounds_match_numpy_and_do_not_depend_on_the_chunking(monkeypatc
         kz = np.linalg.norm(np.roll(g[c], -1, axis=0) - g[c], axis=-1) / lz
         assert b.curvature[c] == pytest.approx(max(kx.max(), kz.max()), rel=1e-4)
     assert b.curvature[0] > 0.1
-    # Every chunk size gives the same tables (one thread per row was the old layout).
-    for chunk in (1, 7, 64):
-        monkeypatch.setattr(raymarch, "BOUNDS_CHUNK", chunk)
-        other = raymarch.surface_bounds(frame, pyramid)
+    # Every chunk size gives the same tables (CUDA's default chunk, run here, included).
+    for chunk in (1, 7, raymarch.BOUNDS_CHUNK):
+        other = raymarch.surface_bounds(frame, pyramid, chunk=chunk)
         for name in ("h_min", "h_max", "curvature", "lod_residual", "lod_curvature"):
             np.testing.assert_array_equal(getattr(other, name), getattr(b, name), err_msg=name)
         np.testing.assert_allclose(other.slope_rms, b.slope_rms, rtol=1e-5)

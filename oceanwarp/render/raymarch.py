@@ -213,15 +213,16 @@ def _world_slope(s: Vec8):
 
 
 BOUNDS_CHUNK = 16
-"""Texels of a row that one thread of the bounds kernels reduces: (cascade, row, chunk)
-threads keep a GPU busy (one thread per row left an H100 at 1.6 ms for N = 512)."""
+"""Texels of a row that one thread of the bounds kernels reduces on CUDA: (cascade, row,
+chunk) threads keep a GPU busy (one thread per row left an H100 at 2.7 ms for N = 512).
+On the CPU a thread takes a whole row (fewer atomics; a launch is one serial loop)."""
 
 
 @wp.kernel
 def _bounds_kernel(fields: wp.array3d(dtype=Vec8), patches: wp.vec4, chunk: int,
                    out: wp.array2d(dtype=float)):
     """Per (cascade, row, chunk of columns): min h, max h, sum of squared slopes, largest
-    slope change per metre."""
+    slope change per metre, combined per row by atomics into ``out`` (`_bounds_init`)."""
     c, j, k = wp.tid()
     n = fields.shape[2]
     texel = patches[c] / float(n)
@@ -244,11 +245,21 @@ def _bounds_kernel(fields: wp.array3d(dtype=Vec8), patches: wp.vec4, chunk: int,
         kx = wp.length(_world_slope(sx) - g) / wp.max(lx, 1.0e-6)
         kz = wp.length(_world_slope(sz) - g) / wp.max(lz, 1.0e-6)
         kappa = wp.max(kappa, wp.max(kx, kz))
-    row = (c * n + j) * ((n + chunk - 1) // chunk) + k
-    out[row, 0] = lo
-    out[row, 1] = hi
-    out[row, 2] = s2
-    out[row, 3] = kappa
+    # The chunks of a row meet in its output row (min and max are exact in any order).
+    row = c * n + j
+    wp.atomic_min(out, row, 0, lo)
+    wp.atomic_max(out, row, 1, hi)
+    wp.atomic_add(out, row, 2, s2)
+    wp.atomic_max(out, row, 3, kappa)
+
+
+@wp.kernel
+def _bounds_init(out: wp.array2d(dtype=float)):
+    i = wp.tid()
+    out[i, 0] = 1.0e30
+    out[i, 1] = -1.0e30
+    out[i, 2] = 0.0
+    out[i, 3] = 0.0
 
 
 @wp.kernel
@@ -283,30 +294,38 @@ def _lod_kernel(data: wp.array(dtype=Vec8), offsets: wp.array(dtype=wp.int32), n
             kx = wp.length(_world_slope(data[base + j * nl + (i + 1) % nl]) - g)
             kz = wp.length(_world_slope(data[base + jn * nl + i]) - g)
             kappa = wp.max(kappa, wp.max(kx, kz) / texel)
-    out[lv, j * chunks + k, 0] = e
-    out[lv, j * chunks + k, 1] = kappa
+    wp.atomic_max(out, lv, j, 0, e)  # out starts at 0 and both are >= 0
+    wp.atomic_max(out, lv, j, 1, kappa)
 
 
-def surface_bounds(frame: OceanFrame, pyramid: FieldPyramid | None = None) -> SurfaceBounds:
+def surface_bounds(frame: OceanFrame, pyramid: FieldPyramid | None = None,
+                   chunk: int | None = None) -> SurfaceBounds:
     """Per-cascade height extremes, RMS slopes and curvature bounds of ``frame``.
 
     With the frame's ``pyramid`` (already updated) it also tabulates, for the first cascade,
     the residual and the curvature of every filtered level (relaxed far-field steps).
+    ``chunk``: texels per thread (default `BOUNDS_CHUNK` on CUDA, a whole row on the CPU);
+    the tables do not depend on it.
     """
     c, n = frame.fields.shape[0], frame.fields.shape[1]
-    chunk = min(BOUNDS_CHUNK, n)
+    if chunk is None:
+        chunk = BOUNDS_CHUNK if frame.fields.device.is_cuda else n
+    chunk = max(1, min(int(chunk), n))
     chunks = (n + chunk - 1) // chunk
-    rows = wp.empty((c * n * chunks, 4), dtype=float, device=frame.device)
+    # Per-row results, small to read back (a pageable copy of per-chunk partials took
+    # 7 ms on an H200).
+    rows = wp.empty((c * n, 4), dtype=float, device=frame.device)
+    wp.launch(_bounds_init, dim=c * n, inputs=[rows], device=frame.device)
     wp.launch(_bounds_kernel, dim=(c, n, chunks),
               inputs=[frame.fields, patch_vector(frame), chunk, rows], device=frame.device)
     lod = None
     if pyramid is not None:
         levels = min(pyramid.levels, MAX_LOD)
-        lod = wp.empty((levels, n * chunks, 2), dtype=float, device=frame.device)
+        lod = wp.zeros((levels, n, 2), dtype=float, device=frame.device)
         wp.launch(_lod_kernel, dim=(levels, n, chunks),
                   inputs=[pyramid.data, pyramid.offsets, n, pyramid.levels,
                           float(frame.patch_sizes[0]), chunks, lod], device=frame.device)
-    r = rows.numpy().reshape(c, n * chunks, 4)  # one wait for both kernels
+    r = rows.numpy().reshape(c, n, 4)  # one wait for both kernels
     lod_residual = lod_curvature = None
     if lod is not None:
         table = lod.numpy().max(axis=1).astype(np.float64)
