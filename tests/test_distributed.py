@@ -71,3 +71,28 @@ def test_killed_worker_loses_no_frame(tmp_path, reference):
     finally:
         cluster.close()
         time.sleep(0.2)
+
+
+def test_bake_and_export_usd_on_a_local_cluster(tmp_path):
+    """bake (maps gathered to the client) and export-usd (samples always come back) on
+    two Dask workers equal their single-process output."""
+    cfg = tiny_config(tmp_path, frames=3)
+    runs = {
+        "bake": (["bake", str(cfg), "-o"], ["--gather"]),
+        "usd": (["export-usd", str(cfg), "--grid", "17", "-o"], []),
+    }
+    for name, (head, extra) in runs.items():
+        target = (lambda d: str(tmp_path / d / "ocean.usda")) if name == "usd" else (
+            lambda d: str(tmp_path / d))
+        for where, par in (("one", ["--workers", "1"]), ("dask", ["--cluster", "local:2"])):
+            proc = oceanwarp(*head, target(f"{name}_{where}"), *par, *extra, "-q")
+            _, err = proc.communicate(timeout=300)
+            assert proc.returncode == 0, err
+    one = sorted((tmp_path / "bake_one").iterdir())
+    dask = sorted((tmp_path / "bake_dask").iterdir())
+    assert [p.name for p in one] == [p.name for p in dask] and len(one) % 9 == 0 < len(one)
+    for a, b in zip(one, dask, strict=True):
+        np.testing.assert_array_equal(images.read_image(a)[0], images.read_image(b)[0])
+    usd_one = (tmp_path / "usd_one" / "ocean.usda").read_text()
+    usd_dask = (tmp_path / "usd_dask" / "ocean.usda").read_text()
+    assert usd_one == usd_dask and "point3f[] points.timeSamples" in usd_one
