@@ -93,17 +93,13 @@ def frame_is_done(paths: tuple[Path | None, Path | None]) -> bool:
     return all(p is None or image_is_complete(p) for p in paths)
 
 
-# One FrameRenderer per process, reused by every frame a worker renders.
-_RENDERERS: dict[tuple, FrameRenderer] = {}
-
-
 def cached_renderer(cfg: Config, device: str, threads: int | None) -> FrameRenderer:
+    """One FrameRenderer per process, reused by every frame a worker renders."""
+    from oceanwarp.scheduler import worker_cache
+
     key = (config_hash(cfg), cfg.render.width, cfg.render.height, device, threads)
-    fr = _RENDERERS.get(key)
-    if fr is None:
-        _RENDERERS.clear()  # one config at a time per process: bounded memory
-        fr = _RENDERERS[key] = FrameRenderer(cfg, device=device, threads=threads)
-    return fr
+    return worker_cache("renderer", key,
+                        lambda: FrameRenderer(cfg, device=device, threads=threads))
 
 
 @dataclass(frozen=True)

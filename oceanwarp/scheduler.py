@@ -46,6 +46,20 @@ class Plan:
         return max(1, (os.cpu_count() or 1) // max(1, n))
 
 
+_WORKER_CACHE: dict[str, tuple] = {}
+
+
+def worker_cache(slot: str, key, make: Callable):
+    """The object a task keeps in this process between frames (an ocean, a renderer):
+    ``make()`` when ``key`` changed since the last call for ``slot``. One object per slot,
+    so a worker that moves to another config frees the old one."""
+    held = _WORKER_CACHE.get(slot)
+    if held is None or held[0] != key:
+        _WORKER_CACHE.pop(slot, None)  # free the old one before building the new one
+        held = _WORKER_CACHE[slot] = (key, make())
+    return held[1]
+
+
 def default_plan(frames: int, workers: int | None = None, threads: int | None = None,
                  scheduler: str | None = None, cluster: str | None = None) -> Plan:
     """Every core by default: one frame per core for sequences, threads for a still."""

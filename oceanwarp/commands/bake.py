@@ -81,22 +81,6 @@ CHANNELS = {
 }
 
 
-# One ocean per worker process, reused by every frame it bakes.
-_OCEANS: dict = {}
-
-
-def _cached_ocean(cfg, device: str, threads: int | None):
-    from oceanwarp.config import config_hash
-    from oceanwarp.ocean.simulate import make_ocean
-
-    key = (config_hash(cfg), device, threads)
-    ocean = _OCEANS.get(key)
-    if ocean is None:
-        _OCEANS.clear()  # one config at a time per process: bounded memory
-        ocean = _OCEANS[key] = make_ocean(cfg, device=device, threads=threads)
-    return ocean
-
-
 @dataclass(frozen=True)
 class BakeTask:
     """Bake one frame's maps; picklable, so it runs the same in a worker or on a cluster."""
@@ -110,13 +94,17 @@ class BakeTask:
 
     def __call__(self, frame: int):
         from oceanwarp.config import config_hash, from_dict
+        from oceanwarp.ocean.simulate import make_ocean
+        from oceanwarp.scheduler import worker_cache
 
         cfg = from_dict(self.config)
-        ocean = _cached_ocean(cfg, self.device, self.threads)
+        digest = config_hash(cfg)
+        # One ocean per worker process, reused by every frame it bakes.
+        ocean = worker_cache("bake", (digest, self.device, self.threads),
+                             lambda: make_ocean(cfg, device=self.device, threads=self.threads))
         t = cfg.frame_time(frame)
         fr = ocean.frame(t)
         fields, foam = fr.fields.numpy(), fr.foam.numpy()
-        digest = config_hash(cfg)
         files = []
         for c in self.cascades:
             maps = cascade_maps(fields[c], foam[c])
@@ -140,8 +128,8 @@ def write_maps(out: Path, files) -> None:
     from oceanwarp.io.images import write_exr
 
     for name, image, meta in files:
-        # arrays that crossed the network can be read-only views; own them
-        write_exr(out / name, np.array(image, dtype=np.float32, order="C", copy=True), meta)
+        # arrays that crossed the network can be read-only views: copy only those
+        write_exr(out / name, np.require(image, np.float32, ["C", "W"]), meta)
 
 
 def run(args, console: cli.Console) -> int:

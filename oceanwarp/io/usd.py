@@ -194,10 +194,6 @@ class FrameSource:
                            extent=np.stack([points.min(axis=0), points.max(axis=0)]))
 
 
-# One FrameSource per worker process, reused by every frame it samples.
-_SOURCES: dict = {}
-
-
 @dataclass(frozen=True)
 class SampleTask:
     """Sample one frame on the mesh grid; picklable, so it runs in a worker process or on
@@ -210,14 +206,13 @@ class SampleTask:
 
     def __call__(self, frame: int) -> FrameSample:
         from oceanwarp.config import config_hash, from_dict
+        from oceanwarp.scheduler import worker_cache
 
         cfg = from_dict(self.config)
+        # One FrameSource per worker process, reused by every frame it samples.
         key = (config_hash(cfg), self.options, self.device, self.threads)
-        source = _SOURCES.get(key)
-        if source is None:
-            _SOURCES.clear()  # one export at a time per process: bounded memory
-            source = _SOURCES[key] = FrameSource(cfg, self.options, self.device,
-                                                 self.threads)
+        source = worker_cache("usd", key, lambda: FrameSource(cfg, self.options, self.device,
+                                                              self.threads))
         return source.sample(frame)
 
 

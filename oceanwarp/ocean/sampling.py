@@ -45,21 +45,23 @@ the Dz slot is zero; every other slot is as in `OceanFrame.fields`."""
 
 
 @wp.func
-def sample_cascade(fields: wp.array3d(dtype=vec8), c: int, patch: float, x: float, z: float):
-    """Bilinear, periodically wrapped sample of cascade ``c`` at grid point (x, z) [m]."""
-    n = fields.shape[1]
-    scale = float(n) / patch
+def texel_weights(x: float, z: float, scale: float, mask: int):
+    """The four texels around grid point (x, z) of a periodic grid with ``scale`` texels
+    per metre and ``mask`` = n - 1, and the bilinear weights: (i0, i1, j0, j1, au, av)."""
     u = x * scale
     v = z * scale
     fu = wp.floor(u)
     fv = wp.floor(v)
-    au = u - fu
-    av = v - fv
-    mask = n - 1
     i0 = int(fu) & mask
     j0 = int(fv) & mask
-    i1 = (i0 + 1) & mask
-    j1 = (j0 + 1) & mask
+    return i0, (i0 + 1) & mask, j0, (j0 + 1) & mask, u - fu, v - fv
+
+
+@wp.func
+def sample_cascade(fields: wp.array3d(dtype=vec8), c: int, patch: float, x: float, z: float):
+    """Bilinear, periodically wrapped sample of cascade ``c`` at grid point (x, z) [m]."""
+    n = fields.shape[1]
+    i0, i1, j0, j1, au, av = texel_weights(x, z, float(n) / patch, n - 1)
     top = wp.lerp(fields[c, j0, i0], fields[c, j0, i1], au)
     bottom = wp.lerp(fields[c, j1, i0], fields[c, j1, i1], au)
     return wp.lerp(top, bottom, av)
@@ -138,17 +140,7 @@ def sample_foam(foam: wp.array3d(dtype=float), patches: wp.vec4, count: int, x0:
     mask = n - 1
     clear = wp.float32(1.0)
     for c in range(count):
-        scale = float(n) / patches[c]
-        u = x0 * scale
-        v = z0 * scale
-        fu = wp.floor(u)
-        fv = wp.floor(v)
-        au = u - fu
-        av = v - fv
-        i0 = int(fu) & mask
-        j0 = int(fv) & mask
-        i1 = (i0 + 1) & mask
-        j1 = (j0 + 1) & mask
+        i0, i1, j0, j1, au, av = texel_weights(x0, z0, float(n) / patches[c], mask)
         top = wp.lerp(foam[c, j0, i0], foam[c, j0, i1], au)
         bottom = wp.lerp(foam[c, j1, i0], foam[c, j1, i1], au)
         clear *= 1.0 - wp.clamp(wp.lerp(top, bottom, av), 0.0, 1.0)
@@ -169,18 +161,7 @@ def foam_at(fields: wp.array3d(dtype=vec8), foam: wp.array3d(dtype=float), patch
 @wp.func
 def sample_level(data: wp.array(dtype=vec8), base: int, n: int, patch: float, x: float,
                   z: float):
-    scale = float(n) / patch
-    u = x * scale
-    v = z * scale
-    fu = wp.floor(u)
-    fv = wp.floor(v)
-    au = u - fu
-    av = v - fv
-    mask = n - 1
-    i0 = int(fu) & mask
-    j0 = int(fv) & mask
-    i1 = (i0 + 1) & mask
-    j1 = (j0 + 1) & mask
+    i0, i1, j0, j1, au, av = texel_weights(x, z, float(n) / patch, n - 1)
     bu = 1.0 - au
     bv = 1.0 - av
     r0 = base + j0 * n
@@ -416,5 +397,5 @@ __all__ = [
     "F_DX", "F_DXX", "F_DXZ", "F_DZ", "F_DZZ", "F_H", "F_HX", "F_HZ", "MAX_CASCADES",
     "P_FOAM", "FieldPyramid", "foam_at", "heights_at", "invert_displacement",
     "patch_vector", "sample_cascade", "sample_foam", "sample_normal", "sample_ocean",
-    "sample_pyramid", "surface_at", "surface_height", "surface_normal",
+    "sample_pyramid", "surface_at", "surface_height", "surface_normal", "texel_weights",
 ]

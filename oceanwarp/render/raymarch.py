@@ -77,7 +77,7 @@ import warp as wp
 
 from oceanwarp.ocean.frame import F_DX, F_DXX, F_DXZ, F_DZ, F_DZZ, F_H, F_HX, F_HZ, OceanFrame
 from oceanwarp.ocean.frame import vec8 as Vec8
-from oceanwarp.ocean.sampling import FieldPyramid, patch_vector, sample_pyramid
+from oceanwarp.ocean.sampling import FieldPyramid, patch_vector, sample_pyramid, texel_weights
 from oceanwarp.render.camera import CameraParams, SampleParams, pixel_sample, primary_ray
 from oceanwarp.render.scene import ObjectParams, trace_objects
 
@@ -420,16 +420,7 @@ def surface_newton(fields: wp.array3d(dtype=Vec8), scale: wp.vec4, count: int, p
     mask = fields.shape[1] - 1
     sm = Vec8()
     for c in range(count):
-        u = gx * scale[c]
-        v = gz * scale[c]
-        fu = wp.floor(u)
-        fv = wp.floor(v)
-        au = u - fu
-        av = v - fv
-        i0 = int(fu) & mask
-        j0 = int(fv) & mask
-        i1 = (i0 + 1) & mask
-        j1 = (j0 + 1) & mask
+        i0, i1, j0, j1, au, av = texel_weights(gx, gz, scale[c], mask)
         bu = 1.0 - au
         bv = 1.0 - av
         sm = (sm + fields[c, j0, i0] * (bu * bv) + fields[c, j0, i1] * (au * bv)
@@ -684,23 +675,15 @@ def march_kernel(lanes: int, cascades: int):
                 p = o + te * wp.vec3(dx[k], dy[k], dz[k])
                 gx = p[0] - wx
                 gz = p[2] - wz
-                # Summed bilinear sample of the march cascades (inlined); a finer cascade
+                # Summed bilinear sample of the march cascades (`texel_weights`, which the
+                # compiler inlines, then the weighted texels written out); a finer cascade
                 # drops out beyond its fade distance, where it is below a pixel.
                 sm = Vec8()
                 ripple_here = wp.float32(0.0)
                 for c in range(wp.static(cascades)):
                     if te < mp.fade[c]:
                         ripple_here += mp.ranges[c]
-                        u = gx * scale[c]
-                        v = gz * scale[c]
-                        fu = wp.floor(u)
-                        fv = wp.floor(v)
-                        au = u - fu
-                        av = v - fv
-                        i0 = int(fu) & mask
-                        j0 = int(fv) & mask
-                        i1 = (i0 + 1) & mask
-                        j1 = (j0 + 1) & mask
+                        i0, i1, j0, j1, au, av = texel_weights(gx, gz, scale[c], mask)
                         bu = 1.0 - au
                         bv = 1.0 - av
                         sm = (sm + fields[c, j0, i0] * (bu * bv) + fields[c, j0, i1] * (au * bv)
