@@ -84,11 +84,13 @@ from oceanwarp.render.scene import ObjectParams, trace_objects
 wp.set_module_options({"enable_backward": False})
 
 CPU_FLAGS = ("-march=native -ffp-contract=fast -mllvm=-inline-threshold=9000"
-             " -mllvm=-inline-cold-callsite-threshold=3000 -mllvm=-slp-recursion-max-depth=4")
-"""CPU compiler flags of the march kernel: Warp's default (high inlining thresholds, which
-made the march about 10 % faster: `surface_newton` and the slab test are inlined) plus
-fused multiply-adds. The shading module keeps LLVM's default thresholds, which measured
-about 10 % faster there."""
+             " -mllvm=-inline-cold-callsite-threshold=3000 -mllvm=-slp-recursion-max-depth=24")
+"""CPU compiler flags of the march kernel: Warp's high inlining thresholds (`surface_newton`
+and the slab test are inlined), fused multiply-adds, and a deep SLP vectorizer search (24;
+Warp's default of 4 leaves the lanes' arithmetic scalar). With the lane loop split into
+branch-free phases, the vectorizer puts the lanes' arithmetic in shared vector
+instructions: the 1080p march took 40 % less time than with Warp's default flags. The
+shading module keeps LLVM's default inlining, which measured about 10 % faster there."""
 CPU_LANES = 8
 """Pixels marched in lock-step by one Warp thread on the CPU."""
 CUDA_LANES = 1
@@ -454,10 +456,12 @@ def march_kernel(lanes: int, cascades: int):
 
     One loop serves marching and refining: in every iteration each lane evaluates the
     surface once, at its march position or at its bracket's refinement point, and
-    then updates its state through selects. The loop body is straight-line code over
-    independent lanes (one inlined evaluation site), which is what lets the CPU overlap
-    the lanes' sample latencies, and a lane that brackets early refines while the others
-    still march.
+    then updates its state through selects. On the CPU the iteration is three passes over
+    the lanes: the evaluation and the state update are straight-line code (0/1 masks and
+    selects, no branches), so the compiler's SLP vectorizer runs the lanes side by side
+    in vector registers and the core overlaps their sample latencies; between them, a
+    branchy pass confirms the rare crossings. A lane that brackets early refines while
+    the others still march.
     """
     LaneF = wp.types.vector(length=lanes, dtype=wp.float32)
     LaneI = wp.types.vector(length=lanes, dtype=wp.int32)
@@ -651,18 +655,26 @@ def march_kernel(lanes: int, cascades: int):
             if active == 0:
                 break
             active = 0
+            # Phase 1, every lane: evaluate the surface once (straight-line code, no
+            # branches, so the lanes' arithmetic can share vector instructions).
+            te_v = LaneF()
+            f_v = LaneF()
+            nux_v = LaneF()
+            nuz_v = LaneF()
+            ghx_v = LaneF()
+            ghz_v = LaneF()
+            dg2_v = LaneF()
+            ripple_v = LaneF()
             for k in range(wp.static(lanes)):
                 # Conditions are 0/1 ints combined with & and |: Python's `and`/`or` would
-                # compile to branches, which mispredict across lanes.
+                # compile to branches, which mispredict across lanes and split the pass.
                 marching = int(state[k] == _MARCHING)
-                refining = int(state[k] == _BRACKET)
                 a = t_lo[k]
                 b = t_hi[k]
                 fa = f_lo[k]
                 fb = f_hi[k]
-                # Where this lane evaluates: its march position, or the false-position
-                # point of its bracket (bisection if that leaves the bracket).
-                # Newton from the last evaluation where it stays inside the bracket, else
+                # Where this lane evaluates: its march position, or in its bracket the
+                # Newton point from the last evaluation where that stays inside, else
                 # false position (Illinois), else bisection.
                 tm = (a * (-fb) + b * fa) / wp.max(fa - fb, 1.0e-30)
                 tm = wp.where((int(tm > a) & int(tm < b)) != 0, tm, 0.5 * (a + b))
@@ -672,25 +684,29 @@ def march_kernel(lanes: int, cascades: int):
                 w = (te - a) / wp.max(b - a, 1.0e-20)
                 wx = wp.where(marching != 0, ux_lo[k], wp.lerp(ux_lo[k], ux_hi[k], w))
                 wz = wp.where(marching != 0, uz_lo[k], wp.lerp(uz_lo[k], uz_hi[k], w))
-                p = o + te * wp.vec3(dx[k], dy[k], dz[k])
-                gx = p[0] - wx
-                gz = p[2] - wz
+                px = o[0] + te * dx[k]
+                pz = o[2] + te * dz[k]
+                gx = px - wx
+                gz = pz - wz
                 # Summed bilinear sample of the march cascades (`texel_weights`, which the
                 # compiler inlines, then the weighted texels written out); a finer cascade
-                # drops out beyond its fade distance, where it is below a pixel.
+                # weighs nothing beyond its fade distance, where it is below a pixel.
                 sm = Vec8()
                 ripple_here = wp.float32(0.0)
                 for c in range(wp.static(cascades)):
-                    if te < mp.fade[c]:
-                        ripple_here += mp.ranges[c]
-                        i0, i1, j0, j1, au, av = texel_weights(gx, gz, scale[c], mask)
-                        bu = 1.0 - au
-                        bv = 1.0 - av
-                        sm = (sm + fields[c, j0, i0] * (bu * bv) + fields[c, j0, i1] * (au * bv)
-                              + fields[c, j1, i0] * (bu * av) + fields[c, j1, i1] * (au * av))
+                    i0, i1, j0, j1, au, av = texel_weights(gx, gz, scale[c], mask)
+                    bu = 1.0 - au
+                    bv = 1.0 - av
+                    if wp.static(c > 0):
+                        on = wp.where(te < mp.fade[c], 1.0, 0.0)
+                        ripple_here += mp.ranges[c] * on
+                        bu = bu * on
+                        au = au * on
+                    sm = (sm + fields[c, j0, i0] * (bu * bv) + fields[c, j0, i1] * (au * bv)
+                          + fields[c, j1, i0] * (bu * av) + fields[c, j1, i1] * (au * av))
                 # One Newton step of the displacement inversion (newton_surface, inlined).
-                rx = p[0] - (gx + sm[F_DX])
-                rz = p[2] - (gz + sm[F_DZ])
+                rx = px - (gx + sm[F_DX])
+                rz = pz - (gz + sm[F_DZ])
                 ja = 1.0 + sm[F_DXX]
                 jb = sm[F_DXZ]
                 jd = 1.0 + sm[F_DZZ]
@@ -702,22 +718,43 @@ def march_kernel(lanes: int, cascades: int):
                 id = wp.where(ok, ja * inv, 1.0)
                 dgx = ia * rx + ib * rz
                 dgz = ib * rx + id * rz
-                ghx = ia * sm[F_HX] + ib * sm[F_HZ]
-                ghz = ib * sm[F_HX] + id * sm[F_HZ]
-                f = side * (p[1] - (sm[F_H] + sm[F_HX] * dgx + sm[F_HZ] * dgz))
-                nux = wx - dgx
-                nuz = wz - dgz
-                if f <= 0.0 and marching != 0:
-                    # A crossing ends the march: confirm it with a second Newton step (the
-                    # first may start far from the warm start of a long step). Rare.
+                te_v[k] = te
+                ghx_v[k] = ia * sm[F_HX] + ib * sm[F_HZ]
+                ghz_v[k] = ib * sm[F_HX] + id * sm[F_HZ]
+                f_v[k] = side * (o[1] + te * dy[k] - (sm[F_H] + sm[F_HX] * dgx + sm[F_HZ] * dgz))
+                nux_v[k] = wx - dgx
+                nuz_v[k] = wz - dgz
+                dg2_v[k] = dgx * dgx + dgz * dgz
+                ripple_v[k] = ripple_here
+            # Phase 2, rare: a crossing ends the march; confirm it with a second Newton
+            # step (the first may start far from the warm start of a long step).
+            for k in range(wp.static(lanes)):
+                if f_v[k] <= 0.0 and state[k] == _MARCHING:
+                    te = te_v[k]
+                    p = o + te * wp.vec3(dx[k], dy[k], dz[k])
                     count_c = wp.int32(1)
                     for c in range(1, wp.static(cascades)):
                         if te < mp.fade[c]:
                             count_c = c + 1
-                    q = surface_newton(fields, scale, count_c, p[0], p[2], gx + dgx, gz + dgz)
-                    f = side * (p[1] - q[0])
-                    nux = p[0] - q[1]
-                    nuz = p[2] - q[2]
+                    q = surface_newton(fields, scale, count_c, p[0], p[2], p[0] - nux_v[k],
+                                       p[2] - nuz_v[k])
+                    f_v[k] = side * (p[1] - q[0])
+                    nux_v[k] = p[0] - q[1]
+                    nuz_v[k] = p[2] - q[2]
+            # Phase 3, every lane: march step, bracket and convergence (straight-line).
+            for k in range(wp.static(lanes)):
+                marching = int(state[k] == _MARCHING)
+                refining = int(state[k] == _BRACKET)
+                a = t_lo[k]
+                b = t_hi[k]
+                fa = f_lo[k]
+                fb = f_hi[k]
+                te = te_v[k]
+                f = f_v[k]
+                nux = nux_v[k]
+                nuz = nuz_v[k]
+                ghx = ghx_v[k]
+                ghz = ghz_v[k]
                 # The far side of the slab is below the surface whatever a first-order
                 # evaluation after a long step says.
                 at_end = marching & crosses[k] & int(t[k] >= t_end[k])
@@ -736,14 +773,14 @@ def march_kernel(lanes: int, cascades: int):
                 eps = wp.float32(marched[k] + beam >= RELAX_AFTER) * CONE_PIXELS * footprint * tk
                 budget = mp.safety * (f + eps)
                 # ... and the waves that fit in that allowance do not bound its steps: the
-                # curvature is that of the coarsest pyramid level within eps of the surface.
+                # curvature is that of the coarsest pyramid level within eps of the surface
+                # (a fixed-length loop of selects, which vectorizes).
                 kh = k_big * h2
-                if eps > 0.0:
-                    for lv in range(1, mp.lod_count):
-                        if mp.lod_residual[lv] <= eps:
-                            kh = mp.lod_curvature[lv] * h2
+                for lv in range(1, wp.static(MAX_LOD)):
+                    kh = wp.where((int(lv < mp.lod_count) & int(mp.lod_residual[lv] <= eps)) != 0,
+                                  mp.lod_curvature[lv] * h2, kh)
                 # Far from the surface the finer cascades are budgeted by their height range.
-                ripple_here -= mp.ranges[0]
+                ripple_here = ripple_v[k]
                 bud = wp.where(budget > 2.0 * ripple_here, budget - ripple_here, budget)
                 step = 2.0 * bud / wp.max(closing + wp.sqrt(closing * closing + 2.0 * kh * bud),
                                           1.0e-20)
@@ -786,7 +823,7 @@ def march_kernel(lanes: int, cascades: int):
                 # Either test trusts f only where the inversion step was short: the first-
                 # order inversion leaves a height error of about k |dg|^2 / 2, which must
                 # be below the tolerance too (a long step's warm start can be far off).
-                exact = int(k_all * (dgx * dgx + dgz * dgz) < tol * wp.max(closing, CLOSING_MIN))
+                exact = int(k_all * dg2_v[k] < tol * wp.max(closing, CLOSING_MIN))
                 close = refining & exact & int(wp.abs(f) < tol * wp.max(closing, CLOSING_MIN))
                 # ... or when the Newton step from it is certain to land within the
                 # tolerance: its error is at most k (f / c)^2 / (2 c) for curvature k.
