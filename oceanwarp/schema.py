@@ -260,6 +260,10 @@ class Water(Strict):
         0.25, "Wave height that gives full crest scattering [m^-1 factor on height].",
         ge=0.0, le=100.0,
     )
+    seabed_albedo: RGB = F(
+        (0.35, 0.32, 0.25), "Albedo of the Lambertian seabed seen through shallow water "
+        "(used when ocean.depth is finite; the default is wet sand) [1]."
+    )
     foam_color: RGB = F((0.9, 0.9, 0.88), "Albedo of foam [1].")
     foam_roughness: float = F(0.9, "Roughness of foam [1].", ge=0.0, le=1.0)
     shadows: bool = F(True, "Scene objects cast shadows on the water.")

@@ -15,7 +15,9 @@ init()
 from oceanwarp.ocean import sampling  # noqa: E402
 from oceanwarp.render import camera, raymarch, sky  # noqa: E402
 from oceanwarp.render.renderer import Renderer  # noqa: E402
-from oceanwarp.schema import Camera, Config, Render, Scene, SceneObject, Sun  # noqa: E402
+from oceanwarp.schema import (  # noqa: E402
+    Camera, Config, Ocean, Render, Scene, SceneObject, Sun, Water,
+)
 
 WAVES = [(0.35, 3, 1, 0.2), (0.12, -5, 7, 1.1), (0.05, 11, -6, 2.0)]
 
@@ -215,6 +217,30 @@ def test_foam_whitens_the_water_where_the_frame_has_it():
     sel = foamy[water][brighter]
     assert (sel[:, 0] / sel[:, 2]).mean() > (plain[water][brighter][:, 0]
                                              / plain[water][brighter][:, 2]).mean()
+
+
+def test_the_seabed_colour_shows_through_shallow_water_only():
+    cam = Camera(position=(0.0, 5.0, 0.0), look_at=(0.0, 0.0, -4.0), fov=40.0)
+    red, blue = (0.9, 0.25, 0.1), (0.1, 0.25, 0.9)
+
+    def look(depth, albedo):
+        cfg = config(w=32, h=24, camera=cam, ocean=Ocean(depth=depth),
+                     water=Water(seabed_albedo=albedo))
+        r, img = render(cfg, frame=sea(scale=0.3))
+        return img[r.hits()[..., 3] == raymarch.HIT_SURFACE]
+
+    # Through 1.5 m of water the bed tints the sea toward its own colour ...
+    on_red, on_blue = look(1.5, red), look(1.5, blue)
+    assert on_red.size > 0
+    assert np.all(on_red[:, 0] > on_blue[:, 0]) and np.all(on_red[:, 2] < on_blue[:, 2])
+    # ... which fades with depth (Beer-Lambert), red far faster than blue (water absorbs
+    # red), and deep water never sees it.
+    deep_red, deep_blue = look(8.0, red), look(8.0, blue)
+    shallow_diff = np.abs(on_red - on_blue).mean(axis=0)
+    deep_diff = np.abs(deep_red - deep_blue).mean(axis=0)
+    fade = deep_diff[[0, 2]] / shallow_diff[[0, 2]]
+    assert np.all(fade < 1.0) and fade[0] < 0.2 * fade[1]
+    np.testing.assert_array_equal(look(math.inf, red), look(math.inf, blue))
 
 
 @pytest.mark.parametrize("filt", ["box", "gaussian"])

@@ -37,8 +37,8 @@ the sun, n the shading normal):
 - Refraction: where ``ocean.depth`` is finite, the view ray refracted by Snell's law
   reaches the seabed after d metres; Beer-Lambert T = exp(-a d), a = ``water.absorption``
   or pure water (Pope and Fry 1997, `optics.effective_absorption_rgb`), blends the
-  deep-water colour toward the seabed (albedo `SEABED_ALBEDO`, lit by the refracted sun
-  and the sky through the water column). Deep water (the default) is the deep colour.
+  deep-water colour toward the seabed (albedo ``water.seabed_albedo``, lit by the
+  refracted sun and the sky through the water column). Deep water (the default) is the deep colour.
   A camera under water sees everything through exp(-a t) toward the deep colour.
 - Foam: coverage from ``frame.foam`` (filtered like the normal), a diffuse look with
   albedo ``water.foam_color`` (`brdf.object_brdf`, roughness ``water.foam_roughness``,
@@ -98,9 +98,6 @@ SKY_IRRADIANCE_SAMPLES = 32
 """Zenith x azimuth samples (squared) of the sky irradiance integral."""
 SKY_TABLE = 128
 """Texels per side of the hemi-octahedral sky radiance table."""
-SEABED_ALBEDO = (0.35, 0.32, 0.25)
-"""Albedo of the seabed where ``ocean.depth`` is finite (wet sand) [1]: the config has no
-field for it yet."""
 FOAM_MIN = wp.constant(1.0e-3)
 """Foam coverage below which the foam layer is skipped [1]."""
 FOG_MIN = wp.constant(1.0e-3)
@@ -658,7 +655,7 @@ class Renderer:
         sh.ior = float(w.ior)
         sh.fresnel_albedo = _fresnel_albedo(float(w.ior))
         sh.sun_fresnel, absorption = self._optics
-        sh.seabed_albedo = wp.vec3(*SEABED_ALBEDO)
+        sh.seabed_albedo = wp.vec3(*w.seabed_albedo)
         sh.alpha = float(w.roughness) ** 2
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
         sh.scatter = wp.vec3(*w.scatter_color)
