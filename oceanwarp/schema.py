@@ -256,6 +256,17 @@ class Water(Strict):
     sss_view: float = F(0.5, "View-facing scatter strength k2 [1].", ge=0.0, le=100.0)
     sss_ambient: float = F(0.15, "Sun-facing ambient scatter strength k3 [1].", ge=0.0,
                            le=100.0)
+    sss_crest_power: int = F(
+        4, "Exponent of the toward-sun term max(0, l.-v) in the crest scattering [1].",
+        ge=0, le=16,
+    )
+    sss_back_power: int = F(
+        3, "Exponent of the back-lighting term (0.5 - 0.5 l.n) in the crest scattering [1].",
+        ge=0, le=16,
+    )
+    sss_view_power: int = F(
+        2, "Exponent of max(0, v.n) in the view-facing scattering [1].", ge=0, le=16
+    )
     sss_height_scale: float = F(
         0.25, "Wave height that gives full crest scattering [m^-1 factor on height].",
         ge=0.0, le=100.0,

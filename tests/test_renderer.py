@@ -243,6 +243,25 @@ def test_the_seabed_colour_shows_through_shallow_water_only():
     np.testing.assert_array_equal(look(math.inf, red), look(math.inf, blue))
 
 
+@pytest.mark.parametrize("key, low, high", [("sss_crest_power", 4, 8),
+                                            ("sss_back_power", 3, 6),
+                                            ("sss_view_power", 2, 5)])
+def test_higher_scattering_exponents_narrow_the_glow(key, low, high):
+    # Looking toward a low sun: every term of the scattered body light is a power of a
+    # number in [0, 1], so a higher exponent can only darken, and it does somewhere.
+    cam = Camera(position=(0.0, 4.0, 0.0), look_at=(0.0, 1.0, -40.0), fov=50.0)
+
+    def look(power):
+        cfg = config(w=48, h=32, camera=cam, sun=Sun(elevation=8.0, azimuth=-90.0),
+                     water=Water(sss_crest=20.0, sss_height_scale=2.0, **{key: power}))
+        r, img = render(cfg)
+        return img[r.hits()[..., 3] == raymarch.HIT_SURFACE]
+
+    a, b = look(low), look(high)
+    assert np.all(b <= a + 1e-6)
+    assert ((a - b) / np.maximum(a, 1e-6)).max() > 0.01
+
+
 @pytest.mark.parametrize("filt", ["box", "gaussian"])
 @pytest.mark.parametrize("roll", [0.0, 25.0, 180.0])
 def test_rows_looking_up_are_exactly_the_rows_whose_rays_all_point_up(filt, roll):

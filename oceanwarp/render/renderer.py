@@ -28,9 +28,11 @@ the sun, n the shading normal):
   the eye, so the mean incidence is no more grazing than the lobe allows. 1 - F of the
   same factor enters the water.
 - Body (Atlas 2019): (1 - F) times
-  Ls = [k1 H max(0, l.-v)^4 (0.5 - 0.5 l.n)^3 + k2 max(0, v.n)^2] Css E_sun / (1 + Lambda(l))
-       + k3 Css (max(0, n.l) E_sun + E_sky),
-  k1..k3 = ``water.sss_crest``, ``sss_view``, ``sss_ambient``, Css = ``water.scatter_color``,
+  Ls = [k1 H max(0, l.-v)^p1 (0.5 - 0.5 l.n)^p2 + k2 max(0, v.n)^p3] Css E_sun
+       / (1 + Lambda(l)) + k3 Css (max(0, n.l) E_sun + E_sky),
+  k1..k3 = ``water.sss_crest``, ``sss_view``, ``sss_ambient``, p1..p3 (Atlas: 4, 3, 2) =
+  ``water.sss_crest_power``, ``sss_back_power``, ``sss_view_power``,
+  Css = ``water.scatter_color``,
   H = clamp(height ``water.sss_height_scale``, 0, 1), E_sky the sky's irradiance on a
   horizontal surface (integrated once per renderer). Ls is the radiance an optically deep
   body scatters back: the deep-water colour.
@@ -135,6 +137,9 @@ class ShadeParams:
     k_crest: float
     k_view: float
     k_ambient: float
+    crest_power: int
+    back_power: int
+    view_power: int
     height_scale: float
     foam_color: wp.vec3
     foam_roughness: float
@@ -262,6 +267,21 @@ def _filtered_surface(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int
 
 
 @wp.func
+def _ipow(x: float, n: int):
+    """x^n for an integer n >= 0, by squaring (x^4 is (x^2)^2, as written out by hand)."""
+    r = wp.float32(1.0)
+    base = x
+    e = n
+    while e > 0:
+        if e & 1 != 0:
+            r = r * base
+        e = e >> 1
+        if e > 0:
+            base = base * base
+    return r
+
+
+@wp.func
 def _sky_up(d: wp.vec3):
     """``d`` mirrored above the horizon (a reflection that points down sees the sky)."""
     return wp.vec3(d[0], wp.abs(d[1]), d[2])
@@ -356,8 +376,8 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     height = wp.clamp(p[1] * sh.height_scale, 0.0, 1.0)
     toward_sun = wp.max(wp.dot(l, d), 0.0)
     back = 0.5 - 0.5 * nl
-    ts2 = toward_sun * toward_sun
-    lobe = sh.k_crest * height * ts2 * ts2 * back * back * back + sh.k_view * nv * nv
+    crest = _ipow(toward_sun, sh.crest_power) * _ipow(back, sh.back_power)
+    lobe = sh.k_crest * height * crest + sh.k_view * _ipow(nv, sh.view_power)
     body = wp.cw_mul(sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
                      + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
     if sh.depth > 0.0:
@@ -662,6 +682,9 @@ class Renderer:
         sh.k_crest = float(w.sss_crest)
         sh.k_view = float(w.sss_view)
         sh.k_ambient = float(w.sss_ambient)
+        sh.crest_power = int(w.sss_crest_power)
+        sh.back_power = int(w.sss_back_power)
+        sh.view_power = int(w.sss_view_power)
         sh.height_scale = float(w.sss_height_scale)
         sh.foam_color = wp.vec3(*w.foam_color)
         sh.foam_roughness = float(w.foam_roughness)
