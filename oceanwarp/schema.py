@@ -353,6 +353,10 @@ class Render(Strict):
         "local slope and the frame's curvature bound [1].", gt=0.0, le=1.0)
     refine_steps: int = F(8, "Bisection/false-position steps after bracketing [1].", ge=0,
                           le=64)
+    crest_tolerance: float = F(
+        1.0, "How far a far, grazing ray may pass into a wave crest without stopping, in "
+        "pixel footprints at its distance [px]: larger is faster, 0 is exact.",
+        ge=0.0, le=8.0)
     displacement_iterations: int = F(
         3, "Fixed-point steps inverting the choppy displacement [1].", ge=0, le=16
     )

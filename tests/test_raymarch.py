@@ -157,6 +157,61 @@ def test_no_holes_on_steep_choppy_waves():
     assert np.all(err < 0.011), err.max()
 
 
+def test_beams_stop_before_every_lane_of_their_group_meets_the_surface():
+    # The CPU beam marches one ray for 8 lanes; it must stop short of each lane's hit,
+    # including the lanes at the group's edges and behind steep crests, as found by the
+    # march without beams (one ray per thread, the CUDA layout), and the hits must not
+    # depend on it.
+    waves = [(0.8, 3, 0, 0.0), (0.18, 5, 4, 1.3), (0.05, -9, 7, 2.1)]
+    frame = sampling.analytic_frame(waves, patch_size=PATCH, n=512, choppiness=1.2)
+    cam = Camera(position=(0.0, 4.0, 0.0), look_at=(3.0, 0.0, -40.0), fov=30.0)
+    render = Render(width=640, height=96, march_cascades=1)
+    w, h = render.width, render.height
+    cp = camera.camera_params(cam, w, h)
+    mp = raymarch.march_params(frame, render, raymarch.surface_bounds(frame), 1.0)
+    lanes = raymarch.CPU_LANES
+    beams = wp.empty((h, w // lanes), dtype=raymarch.BeamVec)
+
+    def hits_with(n_lanes):
+        hits = wp.empty((h, w), dtype=wp.vec4)
+        raymarch.launch_march(cp, camera.sample_params(render), mp, frame.fields,
+                              scene.SceneObjects([]).array, 0, hits,
+                              wp.empty((h, w), dtype=wp.vec2), wp.empty((h, w), dtype=wp.int32),
+                              0, h, 0, device="cpu", lanes=n_lanes, beams=beams)
+        return hits.numpy()
+
+    single = hits_with(1)
+    grouped = hits_with(lanes)
+    b = beams.numpy()
+    surface = single[..., 3] == raymarch.HIT_SURFACE
+    np.testing.assert_array_equal(grouped[..., 3], single[..., 3])
+    # (a grazing ray may pass a crest by less than render.crest_tolerance either way)
+    assert np.mean(np.abs(grouped[..., 0] - single[..., 0])[surface] < 2e-3) > 0.998
+    first_hit = np.where(surface, single[..., 0], np.inf).reshape(h, w // lanes, lanes).min(2)
+    stepped = b[..., raymarch.B_STEPS] >= 1
+    assert stepped[np.isfinite(first_hit)].mean() > 0.2
+    assert np.all(b[..., raymarch.B_T][stepped] <= first_hit[stepped])
+    # ... and the lanes take over close to the surface, having saved most of the way.
+    both = stepped & np.isfinite(first_hit)
+    assert np.median(b[..., raymarch.B_T][both] / first_hit[both]) > 0.5
+
+
+def test_crest_tolerance_trades_far_field_steps_for_grazed_crests():
+    frame = sampling.analytic_frame([(0.6, 3, 1, 0.0), (0.15, -7, 5, 1.0)], patch_size=PATCH,
+                                    n=256, choppiness=1.0)
+    cam = Camera(position=(0.0, 3.0, 0.0), look_at=(0.0, 1.5, -100.0), fov=40.0)
+    runs = {}
+    for tol in (0.0, 1.0, 4.0):
+        hits, steps, _ = march(frame, cam, Render(width=96, height=64, crest_tolerance=tol))
+        runs[tol] = (hits, steps[..., 0].sum() + steps[..., 2].sum())
+    assert runs[0.0][1] > runs[1.0][1] > runs[4.0][1]
+    # The hits move only where a ray grazes a crest: almost every pixel agrees.
+    surface = runs[0.0][0][..., 3] == raymarch.HIT_SURFACE
+    for tol in (1.0, 4.0):
+        same = np.abs(runs[tol][0][..., 0] - runs[0.0][0][..., 0]) < 5e-3
+        assert same[surface].mean() > 0.97
+
+
 def test_rays_that_cannot_reach_the_surface_stop_at_once():
     frame = sampling.analytic_frame([(0.5, 2, 1, 0.0)], patch_size=PATCH, n=128,
                                     choppiness=0.0)

@@ -15,9 +15,7 @@ init()
 from oceanwarp.ocean import sampling  # noqa: E402
 from oceanwarp.render import camera, raymarch, sky  # noqa: E402
 from oceanwarp.render.renderer import Renderer  # noqa: E402
-from oceanwarp.schema import (  # noqa: E402
-    Camera, Config, Ocean, Render, Scene, SceneObject, Sun, Water,
-)
+from oceanwarp.schema import Camera, Config, Ocean, Render, Scene, SceneObject, Sun, Water  # noqa: E402, E501
 
 WAVES = [(0.35, 3, 1, 0.2), (0.12, -5, 7, 1.1), (0.05, 11, -6, 2.0)]
 

@@ -24,14 +24,15 @@ with side = +1 for a camera above the water and -1 below it, so f > 0 before the
    predicted crossing f / c (k f < 2 ``PROBE_FLATNESS`` c^2), the step is a Newton probe
    ``PROBE_OVERSHOOT`` times past it, which brackets the crossing at once. Every step is
    at least ``FOOTPRINT_STEP`` pixel footprints (t times the pixel angle).
-3. **Beam (CPU).** The ``CPU_LANES`` rays of a group first march together as one beam:
-   the middle ray's gap less a margin covering every lane (their sideways spread r at t,
-   where the surface can be higher by |grad H| r + k r^2 / 2, plus their vertical
+3. **Beam (CPU).** The ``CPU_LANES`` rays of a group first march together as one beam
+   (`beam_kernel`, eight groups per thread in lock-step, before the lanes' kernel):
+   the middle ray's gap less a margin covering every lane (their sideways spread r at
+   t, where the surface can be higher by |grad H| r + k r^2 / 2, plus their vertical
    spread). One sample per step serves the whole group; the lanes take over where the
    probes start or where the margin eats the budget.
 4. **Far field.** A ray still marching after ``RELAX_AFTER`` steps (grazing, far away)
-   accepts crests that poke less than ``CONE_PIXELS`` pixel footprints above it (below
-   what its pixel can show): that allowance joins the budget, and its curvature bound
+   accepts crests that poke less than ``render.crest_tolerance`` pixel footprints above
+   it (below what its pixel can show): that allowance joins the budget, and its curvature bound
    becomes that of the coarsest `FieldPyramid` level that stays within the allowance
    of the surface (`SurfaceBounds.lod_residual`, `lod_curvature`). A finer cascade leaves
    the march beyond the distance where its height range is ``FADE_PIXELS`` pixels.
@@ -112,9 +113,7 @@ REFINE_TOLERANCE = wp.constant(5.0e-4)
 REFINE_PIXELS = wp.constant(1.0 / 1024.0)
 """... or this fraction of the pixel footprint there, where that is larger [1]."""
 RELAX_AFTER = wp.constant(6)
-"""March steps after which a ray accepts sub-pixel crest misses (`CONE_PIXELS`)."""
-CONE_PIXELS = wp.constant(2.0)
-"""Relaxed rays may pass this many pixel footprints into a crest [1]."""
+"""March steps after which a ray accepts sub-pixel crest misses (``render.crest_tolerance``)."""
 LOD_MARGIN = 1.1
 """Safety factor on the tabulated level residuals and curvatures (sampled maxima) [1]."""
 FADE_PIXELS = 2.0
@@ -135,6 +134,14 @@ _HIT = wp.constant(3)
 MAX_LOD = 16
 LodVec = wp.types.vector(length=MAX_LOD, dtype=wp.float32)
 
+BEAMS = 8
+"""Beams (groups of ``CPU_LANES`` rays) marched in lock-step by one thread of `beam_kernel`."""
+BeamVec = wp.types.vector(length=16, dtype=wp.float32)
+"""Per group: the beam's result for `march_kernel` (and its set-up, in between)."""
+B_T, B_UX, B_UZ, B_TQ, B_HQ, B_GXQ, B_GZQ, B_UXQ, B_UZQ, B_STEPS = (wp.constant(i)
+                                                                    for i in range(10))
+B_DX, B_DY, B_DZ, B_T_END, B_SPREAD_XZ, B_SPREAD_Y = (wp.constant(i) for i in range(10, 16))
+
 
 @wp.struct
 class MarchParams:
@@ -147,6 +154,8 @@ class MarchParams:
     max_steps: int
     safety: float
     refine_steps: int
+    crest_tolerance: float
+    """Pixel footprints by which a relaxed (far, grazing) ray may pass into a crest [1]."""
     side: float
     """+1 camera above the surface, -1 below."""
     h_min: float
@@ -442,6 +451,227 @@ def far_plane(o: wp.vec3, d: wp.vec3, side: float, max_distance: float):
 
 
 @functools.cache
+def beam_kernel(lanes: int, cascades: int):
+    """The CPU beams of the march: ``BEAMS`` neighbouring groups of ``lanes`` rays per thread.
+
+    Each group's middle ray marches for all its lanes while the surface is far: its gap is
+    lowered by a margin that covers every lane (at t the lanes lie within
+    r = spread_xz t sideways and spread_y t vertically of the middle ray, where the
+    surface can be higher by at most |grad H| r + k r^2 / 2), so one sample per step
+    serves the whole group. A beam stops near the surface (where the probes start), when
+    the margin eats the budget, or at the slab's end. The beams of a thread march in
+    lock-step through branch-free passes (vector instructions, like the lanes of
+    `march_kernel`). Thread ``tid`` covers row ``row0 + (tid // blocks) row_step``
+    (blocks = ceil(groups / BEAMS)). Writes ``beams[row, group]`` (`BeamVec`: where the
+    beam stopped, its last sample, its step count, -1 steps where there was no beam) and,
+    with objects, ``object_hits`` for every pixel, which `march_kernel` then reads.
+    """
+    BeamF = wp.types.vector(length=BEAMS, dtype=wp.float32)
+    BeamI = wp.types.vector(length=BEAMS, dtype=wp.int32)
+    LaneF = wp.types.vector(length=lanes, dtype=wp.float32)
+    LaneI = wp.types.vector(length=lanes, dtype=wp.int32)
+
+    @wp.kernel(module="unique", enable_backward=False,
+               module_options={"cpu_compiler_flags": CPU_FLAGS})
+    def beam(
+        cam: CameraParams,
+        sp: SampleParams,
+        mp: MarchParams,
+        fields: wp.array3d(dtype=Vec8),
+        objects: wp.array(dtype=ObjectParams),
+        object_count: int,
+        row0: int,
+        row_step: int,
+        sample: int,
+        sky_rows: wp.array(dtype=wp.int32),
+        beams: wp.array2d(dtype=BeamVec),
+        object_hits: wp.array2d(dtype=wp.vec2),
+    ):
+        tid = wp.tid()
+        groups = (cam.width + wp.static(lanes) - 1) // wp.static(lanes)
+        blocks = (groups + wp.static(BEAMS) - 1) // wp.static(BEAMS)
+        row = row0 + (tid // blocks) * row_step
+        if sky_rows[row] != 0:
+            return
+        g0 = (tid % blocks) * wp.static(BEAMS)
+        o = cam.origin
+        side = mp.side
+        n = fields.shape[1]
+        mask = n - 1
+        scale = wp.vec4(float(n) / mp.patches[0], float(n) / mp.patches[1],
+                        float(n) / mp.patches[2], float(n) / mp.patches[3])
+        k_big = mp.curvature
+        footprint = cam.pixel_angle
+
+        # Set-up, a group at a time: the lanes' rays and slab intervals, the middle ray
+        # and the lanes' spread around it (written out, read back below as vectors).
+        for g in range(g0, wp.min(g0 + wp.static(BEAMS), groups)):
+            dx = LaneF()
+            dy = LaneF()
+            dz = LaneF()
+            on = LaneI()
+            t_first = wp.float32(1.0e30)
+            t_last = wp.float32(1.0e30)
+            mid = wp.int32(-1)
+            active = wp.int32(0)
+            for k in range(wp.static(lanes)):
+                col = g * wp.static(lanes) + k
+                if col < cam.width:
+                    px, py, _w = pixel_sample(sp, col, row, sample)
+                    d = primary_ray(cam, px, py)
+                    dx[k] = d[0]
+                    dy[k] = d[1]
+                    dz[k] = d[2]
+                    tmax = mp.max_distance
+                    if object_count > 0:
+                        t_obj, obj_id = trace_objects(objects, object_count, o, d, tmax)
+                        object_hits[row, col] = wp.vec2(t_obj, float(obj_id))
+                        tmax = t_obj
+                    t_in, t_out, _cross = slab_interval(o[1], d[1], side, mp.h_min, mp.h_max,
+                                                        tmax)
+                    if t_out >= t_in:
+                        on[k] = 1
+                        active += 1
+                        t_first = wp.min(t_first, t_in)
+                        t_last = wp.min(t_last, t_out)
+                        if mid < 0 or k <= wp.static(lanes // 2):
+                            mid = k
+            out = BeamVec()
+            out[B_T] = -1.0
+            out[B_STEPS] = -1.0  # no beam
+            if mid >= 0 and active > 1:
+                dc = wp.vec3(dx[mid], dy[mid], dz[mid])
+                spread_xz = wp.float32(0.0)
+                spread_y = wp.float32(0.0)
+                for k in range(wp.static(lanes)):
+                    if on[k] != 0:
+                        spread_xz = wp.max(spread_xz, wp.length(wp.vec2(dx[k] - dc[0],
+                                                                         dz[k] - dc[2])))
+                        spread_y = wp.max(spread_y, wp.abs(dy[k] - dc[1]))
+                out[B_T] = t_first
+                out[B_STEPS] = 0.0
+                out[B_TQ] = -1.0
+                out[B_DX] = dc[0]
+                out[B_DY] = dc[1]
+                out[B_DZ] = dc[2]
+                out[B_T_END] = t_last
+                out[B_SPREAD_XZ] = spread_xz
+                out[B_SPREAD_Y] = spread_y
+            beams[row, g] = out
+
+        # The beams' state as vectors (lanes past the row's end stay idle).
+        live = BeamI()
+        t_b = BeamF()
+        t_end = BeamF()
+        cx = BeamF()
+        cy = BeamF()
+        cz = BeamF()
+        sxz = BeamF()
+        sy = BeamF()
+        kh = BeamF()
+        for j in range(wp.static(BEAMS)):
+            b = beams[row, wp.min(g0 + j, groups - 1)]
+            live[j] = int(g0 + j < groups) & int(b[B_STEPS] >= 0.0)
+            t_b[j] = b[B_T]
+            t_end[j] = b[B_T_END]
+            cx[j] = b[B_DX]
+            cy[j] = b[B_DY]
+            cz[j] = b[B_DZ]
+            sxz[j] = b[B_SPREAD_XZ]
+            sy[j] = b[B_SPREAD_Y]
+            kh[j] = k_big * (b[B_DX] * b[B_DX] + b[B_DZ] * b[B_DZ])
+        ubx = BeamF()
+        ubz = BeamF()
+        t_q = BeamF(-1.0)
+        h_q = BeamF()
+        gx_q = BeamF()
+        gz_q = BeamF()
+        ux_q = BeamF()
+        uz_q = BeamF()
+        steps = BeamI()
+        for _b in range(mp.max_steps // 2):
+            any_live = wp.int32(0)
+            for j in range(wp.static(BEAMS)):
+                any_live = any_live | live[j]
+            if any_live == 0:
+                break
+            for j in range(wp.static(BEAMS)):
+                lj = live[j]
+                tb = t_b[j]
+                px = o[0] + tb * cx[j]
+                pz = o[2] + tb * cz[j]
+                gbx = px - ubx[j]
+                gbz = pz - ubz[j]
+                # Summed masked sample of the march cascades, as in `march_kernel`.
+                sm = Vec8()
+                ripple = wp.float32(0.0)
+                for c in range(wp.static(cascades)):
+                    i0, i1, j0, j1, au, av = texel_weights(gbx, gbz, scale[c], mask)
+                    bu = 1.0 - au
+                    bv = 1.0 - av
+                    if wp.static(c > 0):
+                        w_on = wp.where(tb < mp.fade[c], 1.0, 0.0)
+                        ripple += mp.ranges[c] * w_on
+                        bu = bu * w_on
+                        au = au * w_on
+                    sm = (sm + fields[c, j0, i0] * (bu * bv) + fields[c, j0, i1] * (au * bv)
+                          + fields[c, j1, i0] * (bu * av) + fields[c, j1, i1] * (au * av))
+                hq, qgx, qgz, qhx, qhz = newton_surface(sm, px, pz, gbx, gbz)
+                fb = side * (o[1] + tb * cy[j] - hq)
+                t_q[j] = wp.where(lj != 0, tb, t_q[j])
+                h_q[j] = wp.where(lj != 0, hq, h_q[j])
+                gx_q[j] = wp.where(lj != 0, qhx, gx_q[j])
+                gz_q[j] = wp.where(lj != 0, qhz, gz_q[j])
+                ux_q[j] = wp.where(lj != 0, px - qgx, ux_q[j])
+                uz_q[j] = wp.where(lj != 0, pz - qgz, uz_q[j])
+                slope = wp.sqrt(qhx * qhx + qhz * qhz)
+                r = sxz[j] * tb
+                margin = slope * r + 0.5 * k_big * r * r + sy[j] * tb
+                closing = side * (qhx * cx[j] + qhz * cz[j] - cy[j])
+                c_b = closing + slope * sxz[j] + k_big * r * sxz[j] + sy[j]
+                budget = mp.safety * fb - margin
+                near = int(closing > 0.0) & int(kh[j] * fb < 2.0 * PROBE_FLATNESS
+                                                * closing * closing)
+                go = lj & int(budget > margin) & (1 - near)
+                ubx[j] = wp.where(go != 0, px - qgx, ubx[j])
+                ubz[j] = wp.where(go != 0, pz - qgz, ubz[j])
+                # The relaxed far-field allowance, as for the lanes (`march_kernel`).
+                relax = int(steps[j] >= RELAX_AFTER)
+                eps = mp.crest_tolerance * footprint * tb
+                budget = budget + wp.where(relax != 0, mp.safety * eps, 0.0)
+                kb = kh[j]
+                for lv in range(1, wp.static(MAX_LOD)):
+                    kb = wp.where((relax & int(lv < mp.lod_count)
+                                   & int(mp.lod_residual[lv] <= eps)) != 0,
+                                  mp.lod_curvature[lv] * (cx[j] * cx[j] + cz[j] * cz[j]), kb)
+                bud = wp.where(budget > 2.0 * ripple, budget - ripple, budget)
+                sb = 2.0 * bud / wp.max(c_b + wp.sqrt(wp.max(c_b * c_b + 2.0 * kb * bud, 0.0)),
+                                        1.0e-20)
+                go = go & int(tb + sb < t_end[j])
+                t_b[j] = wp.where(go != 0, tb + sb, tb)
+                steps[j] = steps[j] + go
+                live[j] = go
+
+        for j in range(wp.static(BEAMS)):
+            if g0 + j < groups:
+                b = beams[row, g0 + j]
+                if b[B_STEPS] >= 0.0:
+                    b[B_T] = t_b[j]
+                    b[B_UX] = ubx[j]
+                    b[B_UZ] = ubz[j]
+                    b[B_TQ] = t_q[j]
+                    b[B_HQ] = h_q[j]
+                    b[B_GXQ] = gx_q[j]
+                    b[B_GZQ] = gz_q[j]
+                    b[B_UXQ] = ux_q[j]
+                    b[B_UZQ] = uz_q[j]
+                    b[B_STEPS] = float(steps[j])
+                    beams[row, g0 + j] = b
+
+    return beam
+
+
+@functools.cache
 def march_kernel(lanes: int, cascades: int):
     """The primary-ray kernel marching ``lanes`` neighbouring pixels per thread.
 
@@ -479,6 +709,7 @@ def march_kernel(lanes: int, cascades: int):
         row_step: int,
         sample: int,
         sky_rows: wp.array(dtype=wp.int32),
+        beams: wp.array2d(dtype=BeamVec),
         hits: wp.array2d(dtype=wp.vec4),
         object_hits: wp.array2d(dtype=wp.vec2),
         steps: wp.array2d(dtype=wp.int32),
@@ -536,9 +767,12 @@ def march_kernel(lanes: int, cascades: int):
                 horiz[k] = wp.sqrt(d[0] * d[0] + d[2] * d[2])
                 tmax = mp.max_distance
                 if object_count > 0:
-                    t_obj, obj_id = trace_objects(objects, object_count, o, d, tmax)
-                    object_hits[row, col] = wp.vec2(t_obj, float(obj_id))
-                    tmax = t_obj
+                    if wp.static(lanes > 1):
+                        tmax = object_hits[row, col][0]  # traced by the beam kernel
+                    else:
+                        t_obj, obj_id = trace_objects(objects, object_count, o, d, tmax)
+                        object_hits[row, col] = wp.vec2(t_obj, float(obj_id))
+                        tmax = t_obj
                 open_end[k] = int(tmax >= mp.max_distance)
                 t_in, t_out, cross = slab_interval(o[1], d[1], side, mp.h_min, mp.h_max, tmax)
                 if t_out >= t_in:
@@ -551,85 +785,19 @@ def march_kernel(lanes: int, cascades: int):
                     active += 1
 
         if wp.static(lanes > 1):
-            # Beam: march the group's middle ray for all lanes while the surface is far.
-            # Its gap is lowered by a margin that covers every lane: at t the lanes lie
-            # within r = spread_xz t sideways and spread_y t vertically of the middle ray,
-            # where the surface can be higher by at most |grad H| r + k r^2 / 2. One
-            # sample per step serves the whole group; the lanes take over near the
-            # surface (where the probes start) or when the margin eats the budget.
-            t_b = wp.float32(1.0e30)
-            t_b_end = wp.float32(1.0e30)
-            mid = wp.int32(-1)
-            for k in range(wp.static(lanes)):
-                if state[k] == _MARCHING:
-                    t_b = wp.min(t_b, t[k])
-                    t_b_end = wp.min(t_b_end, t_end[k])
-                    if mid < 0 or k <= wp.static(lanes // 2):
-                        mid = k
-            if mid >= 0 and active > 1:
-                dc = wp.vec3(dx[mid], dy[mid], dz[mid])
-                spread_xz = wp.float32(0.0)
-                spread_y = wp.float32(0.0)
-                for k in range(wp.static(lanes)):
-                    if state[k] == _MARCHING:
-                        spread_xz = wp.max(spread_xz, wp.length(wp.vec2(dx[k] - dc[0],
-                                                                         dz[k] - dc[2])))
-                        spread_y = wp.max(spread_y, wp.abs(dy[k] - dc[1]))
-                kh_b = k_big * horiz[mid] * horiz[mid]
-                ubx = wp.float32(0.0)
-                ubz = wp.float32(0.0)
-                # The last sample of the beam (at t_q): height, gradient, displacement.
-                t_q = wp.float32(-1.0)
-                h_q = wp.float32(0.0)
-                gx_q = wp.float32(0.0)
-                gz_q = wp.float32(0.0)
-                ux_q = wp.float32(0.0)
-                uz_q = wp.float32(0.0)
-                for _b in range(mp.max_steps // 2):
-                    p = o + t_b * dc
-                    count_b = wp.int32(1)
-                    ripple_b = wp.float32(0.0)
-                    for c in range(1, wp.static(cascades)):
-                        if t_b < mp.fade[c]:
-                            count_b = c + 1
-                            ripple_b += mp.ranges[c]
-                    q = surface_newton(fields, scale, count_b, p[0], p[2], p[0] - ubx,
-                                       p[2] - ubz)
-                    fb = side * (p[1] - q[0])
-                    t_q = t_b
-                    h_q = q[0]
-                    gx_q = q[3]
-                    gz_q = q[4]
-                    ux_q = p[0] - q[1]
-                    uz_q = p[2] - q[2]
-                    g = wp.length(wp.vec2(q[3], q[4]))
-                    r = spread_xz * t_b
-                    margin = g * r + 0.5 * k_big * r * r + spread_y * t_b
-                    closing = side * (q[3] * dc[0] + q[4] * dc[2] - dc[1])
-                    c_b = closing + g * spread_xz + k_big * r * spread_xz + spread_y
-                    budget = mp.safety * fb - margin
-                    near_b = int(closing > 0.0) & int(
-                        kh_b * fb < 2.0 * PROBE_FLATNESS * closing * closing)
-                    if budget <= margin or near_b != 0:
-                        break
-                    ubx = p[0] - q[1]
-                    ubz = p[2] - q[2]
-                    # The relaxed far-field allowance as in the lanes (below).
-                    kb = kh_b
-                    if beam >= RELAX_AFTER:
-                        eps_b = CONE_PIXELS * footprint * t_b
-                        budget += mp.safety * eps_b
-                        for lv in range(1, mp.lod_count):
-                            if mp.lod_residual[lv] <= eps_b:
-                                kb = mp.lod_curvature[lv] * horiz[mid] * horiz[mid]
-                    bud = wp.where(budget > 2.0 * ripple_b, budget - ripple_b, budget)
-                    sb = 2.0 * bud / wp.max(c_b + wp.sqrt(c_b * c_b + 2.0 * kb * bud),
-                                            1.0e-20)
-                    if t_b + sb >= t_b_end:
-                        break
-                    t_b = t_b + sb
-                    beam += 1
-                pc = o + t_b * dc
+            # The group's beam (`beam_kernel`, marched before this kernel): the lanes
+            # that it passed start where it stopped.
+            bm = beams[row, tid % groups]
+            t_b = bm[B_T]
+            beam = wp.max(int(bm[B_STEPS]), 0)
+            if t_b > 0.0 and bm[B_STEPS] >= 0.0:
+                ubx = bm[B_UX]
+                ubz = bm[B_UZ]
+                t_q = bm[B_TQ]
+                h_q = bm[B_HQ]
+                gx_q = bm[B_GXQ]
+                gz_q = bm[B_GZQ]
+                pc = o + t_b * wp.vec3(bm[B_DX], bm[B_DY], bm[B_DZ])
                 for k in range(wp.static(lanes)):
                     if state[k] == _MARCHING and t_b > t[k]:
                         t[k] = t_b
@@ -648,8 +816,8 @@ def march_kernel(lanes: int, cascades: int):
                                                           < 2.0 * PROBE_FLATNESS * ck * ck):
                                 t[k] = wp.min(t_b + PROBE_OVERSHOOT * fk / ck, t_end[k])
                                 f_lo[k] = fk
-                                ux_lo[k] = ux_q
-                                uz_lo[k] = uz_q
+                                ux_lo[k] = bm[B_UXQ]
+                                uz_lo[k] = bm[B_UZQ]
 
         for _it in range(mp.max_steps + mp.refine_steps + 1):
             if active == 0:
@@ -768,9 +936,10 @@ def march_kernel(lanes: int, cascades: int):
                 closing = side * (ghx * dx[k] + ghz * dz[k] - dy[k])
                 h2 = horiz[k] * horiz[k]
                 # A ray still marching after RELAX_AFTER steps (a grazing ray far away) may
-                # pass within CONE_PIXELS pixel footprints of the surface: a crest that
+                # pass within crest_tolerance pixel footprints of the surface: a crest that
                 # pokes less than that above it is below what its pixel can show.
-                eps = wp.float32(marched[k] + beam >= RELAX_AFTER) * CONE_PIXELS * footprint * tk
+                eps = (wp.float32(marched[k] + beam >= RELAX_AFTER) * mp.crest_tolerance
+                       * footprint * tk)
                 budget = mp.safety * (f + eps)
                 # ... and the waves that fit in that allowance do not bound its steps: the
                 # curvature is that of the coarsest pyramid level within eps of the surface
@@ -896,6 +1065,7 @@ def march_params(frame: OceanFrame, render, bounds: SurfaceBounds, side: float,
     mp.max_steps = int(render.max_steps)
     mp.safety = float(render.march_safety)
     mp.refine_steps = int(render.refine_steps)
+    mp.crest_tolerance = float(render.crest_tolerance)
     mp.side = float(side)
     mp.h_min, mp.h_max = bounds.slab(count)
     mp.curvature = float(bounds.curvature[0])
@@ -922,7 +1092,7 @@ def march_params(frame: OceanFrame, render, bounds: SurfaceBounds, side: float,
 
 def launch_march(cam, sp, mp, fields, objects, object_count, hits, object_hits, steps,
                  row0: int, rows: int, sample: int, *, device, lanes: int | None = None,
-                 row_step: int = 1, sky_rows=None):
+                 row_step: int = 1, sky_rows=None, beams=None):
     """March rows row0 + i row_step, i < rows, of one sample into ``hits``, ``object_hits``
     and ``steps``.
 
@@ -937,6 +1107,15 @@ def launch_march(cam, sp, mp, fields, objects, object_count, hits, object_hits, 
     groups = (cam.width + lanes - 1) // lanes
     if sky_rows is None:
         sky_rows = wp.zeros(int(cam.height), dtype=wp.int32, device=device)
+    common = [cam, sp, mp, fields, objects, int(object_count), int(row0), int(row_step),
+              int(sample), sky_rows]
+    if lanes > 1:
+        if beams is None:
+            beams = wp.empty((int(cam.height), groups), dtype=BeamVec, device=device)
+        blocks = (groups + BEAMS - 1) // BEAMS
+        wp.launch(beam_kernel(lanes, int(mp.cascades)), dim=rows * blocks,
+                  inputs=[*common, beams, object_hits], device=device)
+    else:
+        beams = wp.empty((1, 1), dtype=BeamVec, device=device)
     wp.launch(march_kernel(lanes, int(mp.cascades)), dim=rows * groups,
-              inputs=[cam, sp, mp, fields, objects, int(object_count), int(row0), int(row_step),
-                      int(sample), sky_rows, hits, object_hits, steps], device=device)
+              inputs=[*common, beams, hits, object_hits, steps], device=device)

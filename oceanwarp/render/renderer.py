@@ -616,6 +616,9 @@ class Renderer:
         self._hits = wp.empty(shape, dtype=wp.vec4, device=self.device)
         self._object_hits = wp.empty(shape, dtype=wp.vec2, device=self.device)
         self._steps = wp.empty(shape, dtype=wp.int32, device=self.device)
+        self._beams = (wp.empty((self.height, (self.width + self.lanes - 1) // self.lanes),
+                                dtype=raymarch.BeamVec, device=self.device)
+                       if self.lanes > 1 else None)
         self._sky_rows = wp.zeros(self.height, dtype=wp.int32, device=self.device)
         self._sky_rows_host = np.zeros(self.height, dtype=bool)
         self._sky_rows_key = None
@@ -761,7 +764,7 @@ class Renderer:
             raymarch.launch_march(cam, self.sample_params, mp, fields, objs.array, objs.count,
                                   self._hits, self._object_hits, self._steps, row0, rows, s,
                                   device=dev, lanes=self.lanes, row_step=row_step,
-                                  sky_rows=self._sky_rows)
+                                  sky_rows=self._sky_rows, beams=self._beams)
             wp.launch(shade_kernel, dim=(rows, self.width),
                       inputs=[cam, self.sample_params, sh, self.sky, self.sky_table,
                               self._pyramid.data,
@@ -774,7 +777,10 @@ class Renderer:
         them (first launches racing from several threads would each compile)."""
         key = (self.lanes, cascades)
         if key not in self._loaded:
-            for kernel in (raymarch.march_kernel(self.lanes, cascades), shade_kernel):
+            kernels = [raymarch.march_kernel(self.lanes, cascades), shade_kernel]
+            if self.lanes > 1:
+                kernels.append(raymarch.beam_kernel(self.lanes, cascades))
+            for kernel in kernels:
                 wp.load_module(kernel.module, device=self.device)
             self._loaded.add(key)
 
