@@ -441,6 +441,70 @@ def surface_newton(fields: wp.array3d(dtype=Vec8), scale: wp.vec4, count: int, p
 
 
 @wp.func
+def march_scale(fields: wp.array3d(dtype=Vec8), mp: MarchParams):
+    """Texels per metre (N / patch) of each cascade."""
+    n = float(fields.shape[1])
+    return wp.vec4(n / mp.patches[0], n / mp.patches[1], n / mp.patches[2], n / mp.patches[3])
+
+
+@wp.func
+def pixel_ray(cam: CameraParams, sp: SampleParams, col: int, row: int, sample: int):
+    """Unit direction of sample ``sample`` of pixel (col, row)."""
+    px, py, _w = pixel_sample(sp, col, row, sample)
+    return primary_ray(cam, px, py)
+
+
+@wp.func
+def step_length(budget: float, closing: float, k: float):
+    """The step s whose worst-case gap loss closing s + k s^2 / 2 equals ``budget``."""
+    return 2.0 * budget / wp.max(closing + wp.sqrt(wp.max(closing * closing + 2.0 * k * budget,
+                                                          0.0)), 1.0e-20)
+
+
+@wp.func
+def relaxed_curvature(mp: MarchParams, eps: float, h2: float, kh: float):
+    """The curvature bound along a ray (times |d_xz|^2 = ``h2``) once it may pass ``eps``
+    into crests: that of the coarsest pyramid level within eps of the surface, else
+    ``kh``. A fixed-length loop of selects, which vectorizes across lanes."""
+    for lv in range(1, wp.static(MAX_LOD)):
+        kh = wp.where((int(lv < mp.lod_count) & int(mp.lod_residual[lv] <= eps)) != 0,
+                      mp.lod_curvature[lv] * h2, kh)
+    return kh
+
+
+@functools.cache
+def masked_sample_func(cascades: int):
+    """``masked_sample(fields, scale, mp, gx, gz, t)`` for ``cascades`` march cascades.
+
+    The summed bilinear sample of the march cascades at grid point (gx, gz) for a ray at
+    ``t``, and the height range of the finer cascades in it: a finer cascade weighs
+    nothing beyond its fade distance, where it is below a pixel. Unrolled over the
+    cascades and branch-free, so the lanes of a thread share its arithmetic.
+    """
+
+    @wp.func
+    def masked_sample(fields: wp.array3d(dtype=Vec8), scale: wp.vec4, mp: MarchParams,
+                      gx: float, gz: float, t: float):
+        mask = fields.shape[1] - 1
+        sm = Vec8()
+        ripple = wp.float32(0.0)
+        for c in range(wp.static(cascades)):
+            i0, i1, j0, j1, au, av = texel_weights(gx, gz, scale[c], mask)
+            bu = 1.0 - au
+            bv = 1.0 - av
+            if wp.static(c > 0):
+                on = wp.where(t < mp.fade[c], 1.0, 0.0)
+                ripple += mp.ranges[c] * on
+                bu = bu * on
+                au = au * on
+            sm = (sm + fields[c, j0, i0] * (bu * bv) + fields[c, j0, i1] * (au * bv)
+                  + fields[c, j1, i0] * (bu * av) + fields[c, j1, i1] * (au * av))
+        return sm, ripple
+
+    return masked_sample
+
+
+@wp.func
 def far_plane(o: wp.vec3, d: wp.vec3, side: float, max_distance: float):
     """t of the mean plane y = 0 beyond max_distance, or -1 (see the module docstring)."""
     if side > 0.0 and d[1] < 0.0:
@@ -468,6 +532,7 @@ def beam_kernel(lanes: int, cascades: int):
     """
     BeamF = wp.types.vector(length=BEAMS, dtype=wp.float32)
     BeamI = wp.types.vector(length=BEAMS, dtype=wp.int32)
+    masked_sample = masked_sample_func(cascades)
     LaneF = wp.types.vector(length=lanes, dtype=wp.float32)
     LaneI = wp.types.vector(length=lanes, dtype=wp.int32)
 
@@ -496,10 +561,7 @@ def beam_kernel(lanes: int, cascades: int):
         g0 = (tid % blocks) * wp.static(BEAMS)
         o = cam.origin
         side = mp.side
-        n = fields.shape[1]
-        mask = n - 1
-        scale = wp.vec4(float(n) / mp.patches[0], float(n) / mp.patches[1],
-                        float(n) / mp.patches[2], float(n) / mp.patches[3])
+        scale = march_scale(fields, mp)
         k_big = mp.curvature
         footprint = cam.pixel_angle
 
@@ -517,8 +579,7 @@ def beam_kernel(lanes: int, cascades: int):
             for k in range(wp.static(lanes)):
                 col = g * wp.static(lanes) + k
                 if col < cam.width:
-                    px, py, _w = pixel_sample(sp, col, row, sample)
-                    d = primary_ray(cam, px, py)
+                    d = pixel_ray(cam, sp, col, row, sample)
                     dx[k] = d[0]
                     dy[k] = d[1]
                     dz[k] = d[2]
@@ -602,20 +663,7 @@ def beam_kernel(lanes: int, cascades: int):
                 pz = o[2] + tb * cz[j]
                 gbx = px - ubx[j]
                 gbz = pz - ubz[j]
-                # Summed masked sample of the march cascades, as in `march_kernel`.
-                sm = Vec8()
-                ripple = wp.float32(0.0)
-                for c in range(wp.static(cascades)):
-                    i0, i1, j0, j1, au, av = texel_weights(gbx, gbz, scale[c], mask)
-                    bu = 1.0 - au
-                    bv = 1.0 - av
-                    if wp.static(c > 0):
-                        w_on = wp.where(tb < mp.fade[c], 1.0, 0.0)
-                        ripple += mp.ranges[c] * w_on
-                        bu = bu * w_on
-                        au = au * w_on
-                    sm = (sm + fields[c, j0, i0] * (bu * bv) + fields[c, j0, i1] * (au * bv)
-                          + fields[c, j1, i0] * (bu * av) + fields[c, j1, i1] * (au * av))
+                sm, ripple = masked_sample(fields, scale, mp, gbx, gbz, tb)
                 hq, qgx, qgz, qhx, qhz = newton_surface(sm, px, pz, gbx, gbz)
                 fb = side * (o[1] + tb * cy[j] - hq)
                 t_q[j] = wp.where(lj != 0, tb, t_q[j])
@@ -639,14 +687,10 @@ def beam_kernel(lanes: int, cascades: int):
                 relax = int(steps[j] >= RELAX_AFTER)
                 eps = mp.crest_tolerance * footprint * tb
                 budget = budget + wp.where(relax != 0, mp.safety * eps, 0.0)
-                kb = kh[j]
-                for lv in range(1, wp.static(MAX_LOD)):
-                    kb = wp.where((relax & int(lv < mp.lod_count)
-                                   & int(mp.lod_residual[lv] <= eps)) != 0,
-                                  mp.lod_curvature[lv] * (cx[j] * cx[j] + cz[j] * cz[j]), kb)
+                kb = wp.where(relax != 0, relaxed_curvature(mp, eps, cx[j] * cx[j] + cz[j] * cz[j],
+                                                            kh[j]), kh[j])
                 bud = wp.where(budget > 2.0 * ripple, budget - ripple, budget)
-                sb = 2.0 * bud / wp.max(c_b + wp.sqrt(wp.max(c_b * c_b + 2.0 * kb * bud, 0.0)),
-                                        1.0e-20)
+                sb = step_length(bud, c_b, kb)
                 go = go & int(tb + sb < t_end[j])
                 t_b[j] = wp.where(go != 0, tb + sb, tb)
                 steps[j] = steps[j] + go
@@ -695,6 +739,7 @@ def march_kernel(lanes: int, cascades: int):
     """
     LaneF = wp.types.vector(length=lanes, dtype=wp.float32)
     LaneI = wp.types.vector(length=lanes, dtype=wp.int32)
+    masked_sample = masked_sample_func(cascades)
 
     @wp.kernel(module="unique", enable_backward=False,
                module_options={"cpu_compiler_flags": CPU_FLAGS})
@@ -722,10 +767,7 @@ def march_kernel(lanes: int, cascades: int):
         col0 = (tid % groups) * wp.static(lanes)
         o = cam.origin
         side = mp.side
-        n = fields.shape[1]
-        mask = n - 1
-        scale = wp.vec4(float(n) / mp.patches[0], float(n) / mp.patches[1],
-                        float(n) / mp.patches[2], float(n) / mp.patches[3])
+        scale = march_scale(fields, mp)
         k_big = mp.curvature
         k_all = mp.curvature_all
         footprint = cam.pixel_angle
@@ -759,8 +801,7 @@ def march_kernel(lanes: int, cascades: int):
             col = col0 + k
             state[k] = _DONE
             if col < cam.width:
-                px, py, _w = pixel_sample(sp, col, row, sample)
-                d = primary_ray(cam, px, py)
+                d = pixel_ray(cam, sp, col, row, sample)
                 dx[k] = d[0]
                 dy[k] = d[1]
                 dz[k] = d[2]
@@ -856,22 +897,7 @@ def march_kernel(lanes: int, cascades: int):
                 pz = o[2] + te * dz[k]
                 gx = px - wx
                 gz = pz - wz
-                # Summed bilinear sample of the march cascades (`texel_weights`, which the
-                # compiler inlines, then the weighted texels written out); a finer cascade
-                # weighs nothing beyond its fade distance, where it is below a pixel.
-                sm = Vec8()
-                ripple_here = wp.float32(0.0)
-                for c in range(wp.static(cascades)):
-                    i0, i1, j0, j1, au, av = texel_weights(gx, gz, scale[c], mask)
-                    bu = 1.0 - au
-                    bv = 1.0 - av
-                    if wp.static(c > 0):
-                        on = wp.where(te < mp.fade[c], 1.0, 0.0)
-                        ripple_here += mp.ranges[c] * on
-                        bu = bu * on
-                        au = au * on
-                    sm = (sm + fields[c, j0, i0] * (bu * bv) + fields[c, j0, i1] * (au * bv)
-                          + fields[c, j1, i0] * (bu * av) + fields[c, j1, i1] * (au * av))
+                sm, ripple_here = masked_sample(fields, scale, mp, gx, gz, te)
                 # One Newton step of the displacement inversion (newton_surface, inlined).
                 rx = px - (gx + sm[F_DX])
                 rz = pz - (gz + sm[F_DZ])
@@ -944,15 +970,11 @@ def march_kernel(lanes: int, cascades: int):
                 # ... and the waves that fit in that allowance do not bound its steps: the
                 # curvature is that of the coarsest pyramid level within eps of the surface
                 # (a fixed-length loop of selects, which vectorizes).
-                kh = k_big * h2
-                for lv in range(1, wp.static(MAX_LOD)):
-                    kh = wp.where((int(lv < mp.lod_count) & int(mp.lod_residual[lv] <= eps)) != 0,
-                                  mp.lod_curvature[lv] * h2, kh)
+                kh = relaxed_curvature(mp, eps, h2, k_big * h2)
                 # Far from the surface the finer cascades are budgeted by their height range.
                 ripple_here = ripple_v[k]
                 bud = wp.where(budget > 2.0 * ripple_here, budget - ripple_here, budget)
-                step = 2.0 * bud / wp.max(closing + wp.sqrt(closing * closing + 2.0 * kh * bud),
-                                          1.0e-20)
+                step = step_length(bud, closing, kh)
                 # Where the largest cascade is flat at the scale of the crossing predicted
                 # from c (k f < 2 PROBE_FLATNESS c^2), a Newton probe past it brackets it.
                 near = int(closing > 0.0) & int(k_big * h2 * f < 2.0 * PROBE_FLATNESS
