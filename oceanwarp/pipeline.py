@@ -131,7 +131,8 @@ def write_frame(cfg: Config, out_dir: Path, frame: int, linear, display, meta) -
     if exr is not None:
         images.write_exr(exr, linear, meta)
     if png is not None:
-        images.write_png(png, display, bits=cfg.render.png_bits, metadata=meta)
+        images.write_png(png, display, bits=cfg.render.png_bits, metadata=meta,
+                         compression=cfg.render.png_compression)
     return FrameResult(frame, cfg.frame_time(frame), exr, png)
 
 

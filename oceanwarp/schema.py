@@ -346,6 +346,10 @@ class Render(Strict):
                         ge=-20.0, le=20.0)
     tonemap: Tonemap = F(Tonemap.aces, "Display tonemap.")
     png_bits: Literal[8, 16] = F(8, "Bit depth of display PNG frames [bit].")
+    png_compression: int = F(
+        1, "zlib level of display PNG frames, 0 (none, fastest) to 9 (smallest) [1]; "
+        "lossless at every level. A 1080p frame writes in about 60 ms at 1, 280 ms at 6.",
+        ge=0, le=9)
     max_distance: float = F(20000.0, "Far limit of the ray march [m].", gt=0.0, le=1e7)
     max_steps: int = F(160, "Ray march step limit [1].", ge=8, le=10000)
     march_safety: float = F(

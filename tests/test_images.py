@@ -42,6 +42,24 @@ def test_png_round_trip_exact_codes(tmp_path, bits):
     assert np.abs(back - disp).max() <= 0.5 / peak + 1e-6
 
 
+def test_png_compression_levels_are_lossless_and_trade_size(tmp_path):
+    # A smooth field with noise, like a rendered frame: every level decodes to the same
+    # codes, and a higher zlib level never gives a larger file.
+    rng = np.random.default_rng(3)
+    y, x = np.mgrid[0:96, 0:128] / 128.0
+    disp = np.clip(np.stack([x, y, 0.5 * (x + y)], -1) + rng.normal(0, 0.01, (96, 128, 3)),
+                   0, 1).astype(np.float32)
+    sizes = {}
+    for level in (0, 1, 6, 9):
+        p = tmp_path / f"l{level}.png"
+        images.write_png(p, disp, compression=level)
+        np.testing.assert_array_equal(images.read_png_codes(p), np.rint(disp * 255))
+        sizes[level] = p.stat().st_size
+    assert sizes[0] > 1.3 * sizes[1] and sizes[1] >= sizes[6] >= sizes[9]
+    with pytest.raises(ValueError, match="zlib level 0 to 9"):
+        images.write_png(tmp_path / "bad.png", disp, compression=10)
+
+
 def test_png_encoding_matches_colour_science(tmp_path):
     """The display path's sRGB encoding is colour-science's, not a hand-written curve."""
     import colour

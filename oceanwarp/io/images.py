@@ -161,13 +161,26 @@ def encode_display(display: np.ndarray, bits: int) -> np.ndarray:
     return q.astype(np.uint8 if bits == 8 else np.uint16)
 
 
+PNG_FILTER_SUB = 16
+"""libpng's PNG_FILTER_SUB: each byte minus its left neighbour. On rendered frames it
+compressed better than libpng's adaptive choice at every zlib level, several times
+faster (1080p at level 1: 56 ms against 98 ms; at level 6: 275 ms, 1.29 MB against
+325 ms, 1.35 MB)."""
+
+
 def write_png(path: str | Path, display: np.ndarray, bits: int = 8,
-              metadata: dict | None = None) -> None:
-    """Write display-referred RGB in [0, 1] (already tonemapped and encoded) as PNG."""
+              metadata: dict | None = None, compression: int = 1) -> None:
+    """Write display-referred RGB in [0, 1] (already tonemapped and encoded) as PNG.
+
+    ``compression`` is the zlib level, 0 to 9 (``render.png_compression``).
+    """
+    if not 0 <= int(compression) <= 9:
+        raise ValueError(f"PNG compression must be a zlib level 0 to 9, got {compression}")
     display = np.asarray(display, dtype=np.float32)
     _check_rgb(display, path)
     q = encode_display(display, bits)
-    attrs = {"oiio:ColorSpace": "sRGB"}
+    attrs = {"oiio:ColorSpace": "sRGB", "png:compressionLevel": int(compression),
+             "png:filter": PNG_FILTER_SUB}
     for k, v in (metadata or {}).items():
         attrs[f"oceanwarp:{k}"] = str(v)
     _write(Path(path), q, "uint8" if bits == 8 else "uint16", attrs)
