@@ -629,7 +629,7 @@ def beam_kernel(lanes: int, cascades: int):
         cz = BeamF()
         sxz = BeamF()
         sy = BeamF()
-        kh = BeamF()
+        h2 = BeamF()  # |d_xz|^2 of the middle ray
         for j in range(wp.static(BEAMS)):
             b = beams[row, wp.min(g0 + j, groups - 1)]
             live[j] = int(g0 + j < groups) & int(b[B_STEPS] >= 0.0)
@@ -640,7 +640,8 @@ def beam_kernel(lanes: int, cascades: int):
             cz[j] = b[B_DZ]
             sxz[j] = b[B_SPREAD_XZ]
             sy[j] = b[B_SPREAD_Y]
-            kh[j] = k_big * (b[B_DX] * b[B_DX] + b[B_DZ] * b[B_DZ])
+            h2[j] = b[B_DX] * b[B_DX] + b[B_DZ] * b[B_DZ]
+        kh = h2 * k_big
         ubx = BeamF()
         ubz = BeamF()
         t_q = BeamF(-1.0)
@@ -687,8 +688,7 @@ def beam_kernel(lanes: int, cascades: int):
                 relax = int(steps[j] >= RELAX_AFTER)
                 eps = mp.crest_tolerance * footprint * tb
                 budget = budget + wp.where(relax != 0, mp.safety * eps, 0.0)
-                kb = wp.where(relax != 0, relaxed_curvature(mp, eps, cx[j] * cx[j] + cz[j] * cz[j],
-                                                            kh[j]), kh[j])
+                kb = wp.where(relax != 0, relaxed_curvature(mp, eps, h2[j], kh[j]), kh[j])
                 bud = wp.where(budget > 2.0 * ripple, budget - ripple, budget)
                 sb = step_length(bud, c_b, kb)
                 go = go & int(tb + sb < t_end[j])
@@ -831,7 +831,7 @@ def march_kernel(lanes: int, cascades: int):
             bm = beams[row, tid % groups]
             t_b = bm[B_T]
             beam = wp.max(int(bm[B_STEPS]), 0)
-            if t_b > 0.0 and bm[B_STEPS] >= 0.0:
+            if bm[B_STEPS] >= 0.0:
                 ubx = bm[B_UX]
                 ubz = bm[B_UZ]
                 t_q = bm[B_TQ]
@@ -1121,7 +1121,9 @@ def launch_march(cam, sp, mp, fields, objects, object_count, hits, object_hits, 
     ``sky_rows`` (int32 per image row, optional) marks rows the kernel skips, leaving
     their outputs untouched: only for rows whose every ray points up from above the slab
     with no scene objects (`Renderer` computes them with `camera.rows_looking_up`), where
-    the march would find nothing.
+    the march would find nothing. ``beams``: the `BeamVec` buffer of `beam_kernel`
+    (height x groups; with one lane per thread any array, which is not read), allocated
+    per call when None.
     """
     if rows <= 0:
         return
@@ -1137,7 +1139,7 @@ def launch_march(cam, sp, mp, fields, objects, object_count, hits, object_hits, 
         blocks = (groups + BEAMS - 1) // BEAMS
         wp.launch(beam_kernel(lanes, int(mp.cascades)), dim=rows * blocks,
                   inputs=[*common, beams, object_hits], device=device)
-    else:
-        beams = wp.empty((1, 1), dtype=BeamVec, device=device)
+    elif beams is None:
+        beams = wp.empty((1, 1), dtype=BeamVec, device=device)  # unread without beams
     wp.launch(march_kernel(lanes, int(mp.cascades)), dim=rows * groups,
               inputs=[*common, beams, hits, object_hits, steps], device=device)

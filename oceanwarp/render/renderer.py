@@ -616,9 +616,9 @@ class Renderer:
         self._hits = wp.empty(shape, dtype=wp.vec4, device=self.device)
         self._object_hits = wp.empty(shape, dtype=wp.vec2, device=self.device)
         self._steps = wp.empty(shape, dtype=wp.int32, device=self.device)
-        self._beams = (wp.empty((self.height, (self.width + self.lanes - 1) // self.lanes),
-                                dtype=raymarch.BeamVec, device=self.device)
-                       if self.lanes > 1 else None)
+        beam_shape = ((self.height, (self.width + self.lanes - 1) // self.lanes)
+                      if self.lanes > 1 else (1, 1))  # one ray per thread: no beams
+        self._beams = wp.empty(beam_shape, dtype=raymarch.BeamVec, device=self.device)
         self._sky_rows = wp.zeros(self.height, dtype=wp.int32, device=self.device)
         self._sky_rows_host = np.zeros(self.height, dtype=bool)
         self._sky_rows_key = None
