@@ -92,6 +92,13 @@ from oceanwarp.ocean.sampling import (
 )
 from oceanwarp.render import brdf, camera, colour, march, scene, sky
 from oceanwarp.render.bounds import surface_bounds
+from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, tests)
+    SKY_IRRADIANCE_SAMPLES,
+    SKY_TABLE,
+    Environment,
+    sky_lookup,
+    sky_table_direction,
+)
 from oceanwarp.schema import Config
 from oceanwarp.util import parallel, warp_runtime
 
@@ -107,10 +114,6 @@ DAYLIGHT_EXPOSURE_EV = math.log2(sky.SOLAR_ILLUMINANCE_LUX / (1.2 * 2.0**15))
 the tonemap. The linear images stay in the sky model's units (1.0 = E0 per sr)."""
 VARIANCE_TABLE = 64
 """Entries of the unresolved slope variance table, uniform in log2 k."""
-SKY_IRRADIANCE_SAMPLES = 32
-"""Zenith x azimuth samples (squared) of the sky irradiance integral."""
-SKY_TABLE = 128
-"""Texels per side of the hemi-octahedral sky radiance table."""
 FOAM_MIN = wp.constant(1.0e-3)
 """Foam coverage below which the foam layer is skipped [1]."""
 FOG_MIN = wp.constant(1.0e-3)
@@ -188,48 +191,6 @@ class ShadeParams:
 
 
 # ----------------------------------------------------------------------------- device
-
-
-@wp.func
-def sky_table_direction(u: float, v: float):
-    """Unit direction of hemi-octahedral table coordinates (u, v) in [-1, 1]^2 (y >= 0)."""
-    px = 0.5 * (u + v)
-    pz = 0.5 * (u - v)
-    py = 1.0 - wp.abs(px) - wp.abs(pz)
-    return wp.normalize(wp.vec3(px, wp.max(py, 0.0), pz))
-
-
-@wp.func
-def sky_lookup(table: wp.array2d(dtype=wp.vec3), d: wp.vec3):
-    """Bilinear Preetham radiance toward ``d`` (mirrored above the horizon) from the table.
-
-    The hemi-octahedral map needs no trigonometry: p = (d.x, d.z) / |d|_1 lies in the
-    diamond |p.x| + |p.z| <= 1, which (u, v) = (p.x + p.z, p.x - p.z) turns into the
-    square; its edges are the horizon.
-    """
-    m = table.shape[0]
-    s = wp.abs(d[0]) + wp.abs(d[1]) + wp.abs(d[2])
-    px = d[0] / s
-    pz = d[2] / s
-    scale = 0.5 * float(m - 1)
-    x = wp.clamp((px + pz + 1.0) * scale, 0.0, float(m - 1))
-    y = wp.clamp((px - pz + 1.0) * scale, 0.0, float(m - 1))
-    i0 = wp.min(int(x), m - 2)
-    j0 = wp.min(int(y), m - 2)
-    fx = x - float(i0)
-    fy = y - float(j0)
-    top = wp.lerp(table[j0, i0], table[j0, i0 + 1], fx)
-    bottom = wp.lerp(table[j0 + 1, i0], table[j0 + 1, i0 + 1], fx)
-    return wp.lerp(top, bottom, fy)
-
-
-@wp.kernel
-def _sky_table_kernel(params: sky.SkyParams, table: wp.array2d(dtype=wp.vec3)):
-    j, i = wp.tid()
-    m = table.shape[0]
-    u = 2.0 * float(i) / float(m - 1) - 1.0
-    v = 2.0 * float(j) / float(m - 1) - 1.0
-    table[j, i] = sky.preetham_sky(sky_table_direction(u, v), params.sun_dir, params)
 
 
 @wp.func
@@ -611,17 +572,11 @@ def _fresnel_albedo(ior: float, samples: int = 1024) -> float:
 
 
 def _sky_irradiance(params: sky.SkyParams, device) -> np.ndarray:
-    """Irradiance of the Preetham sky (no sun disk) on a horizontal surface [E0]."""
-    m = SKY_IRRADIANCE_SAMPLES
-    # Midpoint rule in (mu = cos zenith, azimuth): E = int L mu dmu dphi.
-    mu = (np.arange(m) + 0.5) / m
-    phi = (np.arange(m) + 0.5) / m * 2.0 * math.pi
-    mu_g, phi_g = np.meshgrid(mu, phi, indexing="ij")
-    s = np.sqrt(1.0 - mu_g**2)
-    dirs = np.stack([s * np.cos(phi_g), mu_g, s * np.sin(phi_g)], axis=-1).reshape(-1, 3)
-    radiance = sky.preetham_sky_np(dirs, params, device=device).reshape(m, m, 3)
-    weight = mu_g[..., None] * (1.0 / m) * (2.0 * math.pi / m)
-    return (radiance * weight).sum(axis=(0, 1))
+    """Irradiance of the Preetham sky (no sun disk) on a horizontal surface [E0]
+    (kept for scripts; the renderer reads `Environment.sky_irradiance`)."""
+    from oceanwarp.render.environment import hemisphere_irradiance
+
+    return hemisphere_irradiance(lambda dirs: sky.preetham_sky_np(dirs, params, device=device))
 
 
 class Renderer:
@@ -674,16 +629,11 @@ class Renderer:
 
         self.sample_params = camera.sample_params(r)
         self.objects = scene.SceneObjects(cfg.scene.objects, device=self.device)
-        self.sky = sky.SkyModel.from_params(
-            cfg.sky.turbidity, cfg.sun.elevation, cfg.sun.azimuth,
-            sun_angular_radius_deg=0.5 * cfg.sun.angular_diameter,
-            sun_temperature_k=cfg.sun.temperature, sun_intensity=cfg.sun.intensity,
-            sky_intensity=cfg.sky.intensity,
-        )
-        self.sky_irradiance = _sky_irradiance(self.sky, self.device)
-        self.sky_table = wp.empty((SKY_TABLE, SKY_TABLE), dtype=wp.vec3, device=self.device)
-        wp.launch(_sky_table_kernel, dim=(SKY_TABLE, SKY_TABLE),
-                  inputs=[self.sky, self.sky_table], device=self.device)
+        # The sky and the sun, whatever the model, through one interface.
+        self.env = Environment.from_config(cfg, self.device)
+        self.sky = self.env.params  # aliases for code that reads them
+        self.sky_table = self.env.table
+        self.sky_irradiance = self.env.sky_irradiance
         self._pyramid: FieldPyramid | None = None
         self._variance_key = None
         self._variance = None
@@ -716,7 +666,7 @@ class Renderer:
         sh.sun_sigma2 = math.tan(r_sun) ** 2 / 16.0
         sh.tan_sun_radius = math.tan(r_sun)
         sh.cos_sun_radius = math.cos(r_sun)
-        sh.sky_irradiance = wp.vec3(*self.sky_irradiance.astype(np.float32))
+        sh.sky_irradiance = wp.vec3(*self.env.sky_irradiance.astype(np.float32))
         sh.ior = float(w.ior)
         sh.fresnel_albedo = _fresnel_albedo(float(w.ior))
         sh.sun_fresnel, absorption = self._optics
