@@ -275,8 +275,20 @@ class Water(Strict):
                          ge=0.0, le=1.0)
     absorption: RGB | None = F(
         None,
-        "Beer-Lambert absorption per channel [1/m]; null computes pure water from its "
-        "spectral absorption (Pope and Fry 1997) with colour-science.",
+        "Beer-Lambert absorption per channel [1/m], an override; null computes it from "
+        "the spectral absorption of pure water (Pope and Fry 1997), the particles and "
+        "CDOM of water.chlorophyll (optics.water_medium) with colour-science.",
+    )
+    chlorophyll: StrictFloat = F(
+        0.05, "Chlorophyll a concentration of the (Case 1) water body [mg/m^3]: its "
+        "absorption (Bricaud et al. 1998) and scattering (Morel and Maritorena 2001) on top "
+        "of pure sea water's; 0 is pure sea water, 0.03-0.1 the clear open ocean, 1-10 "
+        "productive coastal water.", ge=0.0, le=100.0,
+    )
+    cdom_ratio: StrictFloat = F(
+        0.2, "Yellow substance (CDOM) absorption at 440 nm as a fraction of the particles' "
+        "a_p(440), spectral slope 0.014 /nm (Morel and Maritorena 2001) [1].",
+        ge=0.0, le=10.0,
     )
     scatter_color: RGB = F((0.02, 0.09, 0.08), "Subsurface scattering colour Css [1].")
     sss_crest: StrictFloat = F(2.0, "Crest back-scatter strength k1 [1].", ge=0.0, le=100.0)

@@ -13,7 +13,9 @@ observer at 700 nm (which holds 0.1 % of its Y weight) cancels out.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import math
 
 import numpy as np
 
@@ -175,9 +177,10 @@ def water_transmittance_rgb_table(depths_m, absorption=None) -> np.ndarray:
     return _transmittance_table(depths, key).copy()
 
 
-@functools.lru_cache(maxsize=8)
-def _effective_absorption(fit_depths: tuple[float, ...]) -> np.ndarray:
-    table = _transmittance_table(fit_depths, None)
+@functools.lru_cache(maxsize=16)
+def _effective_absorption(fit_depths: tuple[float, ...], absorption: tuple | None = None
+                          ) -> np.ndarray:
+    table = _transmittance_table(fit_depths, absorption)
     d = np.asarray(fit_depths, dtype=np.float64)
     coeffs = np.empty(3)
     for c in range(3):
@@ -247,3 +250,256 @@ def spectral_power_to_rgb(wavelengths_nm, values) -> np.ndarray:
     meaningful (used for the attenuated sun).
     """
     return xyz_to_linear_srgb(spectra_to_xyz(wavelengths_nm, values, illuminant=None))
+
+
+# ----------------------------------------------------------------------------- water IOPs
+
+# Bricaud, A., Morel, A., Babin, M., Allali, K. and Claustre, H. (1998), "Variations of
+# light absorption by suspended particles with chlorophyll a concentration in oceanic
+# (case 1) waters: analysis and implications for bio-optical models", J. Geophys. Res.
+# 103(C13), 31033-31044, Table 2: total particulate absorption (phytoplankton and the
+# non-algal particles that covary with it) a_p(lambda) = A_p(lambda) Chl^E_p(lambda),
+# Chl in mg/m^3, a_p in 1/m. The table is published every 2 nm (400-700 nm); here every
+# 10 nm (its own values at those wavelengths), linearly interpolated in between and held
+# constant below 400 nm.
+_BRICAUD_1998_NM = np.arange(400.0, 701.0, 10.0)
+_BRICAUD_1998_A_P = np.array(
+    [
+        0.043321, 0.046699, 0.049477, 0.051299, 0.052019, 0.047932, 0.044552, 0.041530,
+        0.037742, 0.034124, 0.028819, 0.023181, 0.018943, 0.015987, 0.013722, 0.011825,
+        0.010031, 0.0090396, 0.0088089, 0.0089436, 0.0085428, 0.0085282, 0.0089570,
+        0.0093245, 0.0097295, 0.010298, 0.013335, 0.019890, 0.018300, 0.0086832, 0.0039342,
+    ]
+)  # fmt: skip
+_BRICAUD_1998_E_P = np.array(
+    [
+        0.702647, 0.688172, 0.671195, 0.654277, 0.634965, 0.615096, 0.612358, 0.612938,
+        0.606533, 0.620026, 0.655743, 0.706004, 0.755131, 0.791979, 0.821776, 0.838542,
+        0.841254, 0.836425, 0.827631, 0.811726, 0.804944, 0.824808, 0.843808, 0.845543,
+        0.837388, 0.814236, 0.822965, 0.817742, 0.835229, 0.931388, 1.013164,
+    ]
+)  # fmt: skip
+
+# Pure sea water scattering: Morel, A. (1974), "Optical properties of pure water and pure
+# sea water", in Optical Aspects of Oceanography (Jerlov and Steemann Nielsen, eds.),
+# 1-24: b_w(500 nm) = 0.00288 /m for sea water (S = 35-38 PSU), b_w ~ lambda^-4.32; the
+# molecular volume scattering function is beta(psi) ~ 1 + 0.835 cos^2 psi (depolarisation
+# 0.09), symmetric, so half of b_w is backscattered.
+SEAWATER_SCATTERING_500 = 0.00288
+"""Scattering coefficient of pure sea water at 500 nm [1/m] (Morel 1974)."""
+SEAWATER_SCATTERING_EXPONENT = 4.32
+"""b_w ~ lambda^-4.32 (Morel 1974) [1]."""
+MOLECULAR_PHASE_ANISOTROPY = 0.835
+"""p_w(psi) = 3 (1 + 0.835 cos^2 psi) / (4 pi (3 + 0.835)) (Morel 1974) [1]."""
+
+# Particle scattering, Morel and Maritorena (2001), "Bio-optical properties of oceanic
+# waters: a reappraisal", J. Geophys. Res. 106(C4), 7163-7180, eqs. 12-15 (after Loisel
+# and Morel 1998): b_p(550) = 0.416 Chl^0.766; b_p(lambda) = b_p(550) (lambda/550)^nu with
+# nu = 0.5 (log10 Chl - 0.3) for 0.02 <= Chl <= 2 and nu = 0 above 2; the backscattering
+# ratio b~_bp = 0.002 + 0.01 (0.5 - 0.25 log10 Chl) (lambda/550)^nu.
+PARTICLE_SCATTERING_550 = 0.416
+"""b_p(550) = 0.416 Chl^0.766 [1/m] (Morel and Maritorena 2001)."""
+PARTICLE_SCATTERING_EXPONENT = 0.766
+"""Exponent of Chl in b_p(550) (Morel and Maritorena 2001) [1]."""
+CHL_SLOPE_RANGE = (0.02, 2.0)
+"""Chl [mg/m^3] range of nu's log law; held at its ends outside (MM01 eq. 15)."""
+
+# Yellow substance (CDOM) covarying with the particles, as in Morel and Maritorena (2001)
+# and Morel (1988): a_y(lambda) = r a_p(440) exp(-0.014 (lambda - 440)), r = water.cdom_ratio
+# (0.2 by default).
+CDOM_SLOPE = 0.014
+"""Spectral slope S of the yellow-substance absorption [1/nm] (Bricaud et al. 1981)."""
+
+
+def _chlorophyll(chl) -> float:
+    chl = float(chl)
+    if not (chl >= 0.0 and math.isfinite(chl)):
+        raise ValueError(f"chlorophyll must be a finite concentration >= 0 [mg/m^3], got {chl}")
+    return chl
+
+
+def seawater_scattering(wavelengths_nm) -> np.ndarray:
+    """Pure sea water scattering b_w(lambda) [1/m] (Morel 1974)."""
+    wl = np.asarray(wavelengths_nm, dtype=np.float64)
+    return SEAWATER_SCATTERING_500 * (wl / 500.0) ** -SEAWATER_SCATTERING_EXPONENT
+
+
+def particle_absorption(wavelengths_nm, chlorophyll: float) -> np.ndarray:
+    """Total particulate absorption a_p(lambda) [1/m] (Bricaud et al. 1998)."""
+    chl = _chlorophyll(chlorophyll)
+    wl = np.asarray(wavelengths_nm, dtype=np.float64)
+    if chl == 0.0:
+        return np.zeros_like(wl)
+    a = np.interp(wl, _BRICAUD_1998_NM, _BRICAUD_1998_A_P)
+    e = np.interp(wl, _BRICAUD_1998_NM, _BRICAUD_1998_E_P)
+    return a * chl**e
+
+
+def _particle_slope(chl: float) -> float:
+    lo, hi = CHL_SLOPE_RANGE
+    if chl > hi:
+        return 0.0
+    return 0.5 * (math.log10(max(chl, lo)) - 0.3)
+
+
+def water_iops_spectral(wavelengths_nm, chlorophyll: float, cdom_ratio: float = 0.2):
+    """Spectral inherent optical properties of Case 1 sea water: (a, b, bb) [1/m].
+
+    a = pure water (Pope and Fry 1997) + particles (Bricaud et al. 1998) + yellow
+    substance (``cdom_ratio`` a_p(440) exp(-0.014 (lambda - 440))); b = pure sea water
+    (Morel 1974) + particles (Morel and Maritorena 2001); bb = b_w / 2 + b~_bp b_p.
+    ``chlorophyll`` [mg/m^3]; 0 is pure sea water. Wavelengths [nm] in 380-700.
+    """
+    chl = _chlorophyll(chlorophyll)
+    wl = np.asarray(wavelengths_nm, dtype=np.float64)
+    a_w = np.interp(wl, _POPE_FRY_WAVELENGTHS_NM, _POPE_FRY_1997)
+    a_p = particle_absorption(wl, chl)
+    a_p440 = float(particle_absorption(np.array([440.0]), chl)[0])
+    a_y = float(cdom_ratio) * a_p440 * np.exp(-CDOM_SLOPE * (wl - 440.0))
+    b_w = seawater_scattering(wl)
+    b_p, bb_ratio = _particle_scattering(wl, chl)
+    return a_w + a_p + a_y, b_w + b_p, 0.5 * b_w + bb_ratio * b_p
+
+
+def _particle_scattering(wl: np.ndarray, chl: float):
+    """(b_p [1/m], backscattering ratio b~_bp [1]) of Morel and Maritorena (2001)."""
+    if chl == 0.0:
+        return np.zeros_like(wl), np.zeros_like(wl)
+    nu = _particle_slope(chl)
+    shape = (wl / 550.0) ** nu
+    b_p = PARTICLE_SCATTERING_550 * chl**PARTICLE_SCATTERING_EXPONENT * shape
+    log_chl = math.log10(max(chl, CHL_SLOPE_RANGE[0]))
+    ratio = 0.002 + 0.01 * (0.5 - 0.25 * log_chl) * shape
+    return b_p, ratio
+
+
+def henyey_greenstein_backscatter(g):
+    """Backscattered fraction of a Henyey-Greenstein phase function of asymmetry g [1]."""
+    g = np.asarray(g, dtype=np.float64)
+    safe = np.where(np.abs(g) < 1e-6, 1e-6, g)
+    return np.where(np.abs(g) < 1e-6, 0.5 - 0.375 * g,
+                    (1.0 - safe) / (2.0 * safe) * ((1.0 + safe) / np.sqrt(1.0 + safe**2) - 1.0))
+
+
+def henyey_greenstein_g(backscatter_ratio: float) -> float:
+    """The HG asymmetry g in [0, 1) whose backscattered fraction is ``backscatter_ratio``."""
+    from scipy.optimize import brentq
+
+    r = float(backscatter_ratio)
+    if not 0.0 < r <= 0.5:
+        raise ValueError(f"backscatter ratio must be in (0, 0.5], got {r}")
+    if r == 0.5:
+        return 0.0
+    return float(brentq(lambda g: float(henyey_greenstein_backscatter(g)) - r, 0.0,
+                        1.0 - 1e-12, xtol=1e-12))
+
+
+@dataclasses.dataclass(frozen=True)
+class WaterMedium:
+    """The water as a homogeneous medium, per linear-sRGB channel (band-effective values).
+
+    Scattering is a mixture: a fraction ``molecular_fraction`` of ``scattering`` has the
+    molecular phase function p_w(psi) ~ 1 + 0.835 cos^2 psi (symmetric, Morel 1974); the
+    rest is particle scattering with backscattering ratio ``particle_backscatter_ratio``,
+    modelled as a Henyey-Greenstein lobe of asymmetry ``particle_g`` with the same
+    backscattered fraction (g ~ 0.92-0.95 for b~_bp ~ 0.006-0.012).
+    """
+
+    chlorophyll: float
+    """Chlorophyll a concentration [mg/m^3]."""
+    absorption: tuple[float, float, float]
+    """Absorption coefficient a [1/m] (``water.absorption`` when set)."""
+    scattering: tuple[float, float, float]
+    """Scattering coefficient b [1/m]."""
+    backscattering: tuple[float, float, float]
+    """Backscattering coefficient b_b = b_w / 2 + b~_bp b_p [1/m]."""
+    molecular_fraction: tuple[float, float, float]
+    """b_w / b: the share of scattering with the molecular phase function [1]."""
+    particle_backscatter_ratio: tuple[float, float, float]
+    """b_bp / b_p of the particles [1] (0 when there are none)."""
+    particle_g: tuple[float, float, float]
+    """Henyey-Greenstein asymmetry of the particles matching that ratio [1]."""
+    molecular_anisotropy: float = MOLECULAR_PHASE_ANISOTROPY
+    """The 0.835 of p_w(psi) ~ 1 + 0.835 cos^2 psi [1]."""
+
+    @property
+    def extinction(self) -> tuple[float, float, float]:
+        """c = a + b [1/m]."""
+        return tuple(a + b for a, b in zip(self.absorption, self.scattering, strict=True))
+
+
+@functools.lru_cache(maxsize=8)
+def _band_weights(fit_depths: tuple[float, ...], key) -> tuple[np.ndarray, np.ndarray]:
+    """(wavelength grid, (3, n) weights): daylight in water as each channel sees it.
+
+    w_c(lambda) = max(rbar_c(lambda), 0) D65(lambda) Tbar(lambda), rbar = the linear-sRGB
+    colour-matching functions (colour-science's XYZ -> sRGB matrix times the CIE 1931
+    observer), Tbar the mean transmittance exp(-a d) over the depths the absorption is
+    fitted on, normalised to sum 1 per channel.
+    """
+    grid, cmfs, d65 = _observer()
+    wl, a = (np.asarray(x, dtype=np.float64) for x in key)
+    a_grid = np.interp(grid, wl, a)
+    tbar = np.exp(-np.outer(np.asarray(fit_depths), a_grid)).mean(axis=0)
+    rbar = np.clip(cmfs @ xyz_to_linear_srgb_matrix().T, 0.0, None)  # (n, 3)
+    w = (rbar * (d65 * tbar)[:, None]).T
+    return grid, w / w.sum(axis=1, keepdims=True)
+
+
+def band_average_rgb(wavelengths_nm, values, absorption=None,
+                     fit_depths_m=DEFAULT_FIT_DEPTHS_M) -> np.ndarray:
+    """Per-channel mean of a spectral coefficient, weighted by daylight in water.
+
+    ``absorption``: the water's (wavelengths_nm, a [1/m]) that filters the daylight
+    (default pure water). See `_band_weights`.
+    """
+    if absorption is None:
+        absorption = (_POPE_FRY_WAVELENGTHS_NM, _POPE_FRY_1997)
+    key = tuple(tuple(np.asarray(x, dtype=np.float64)) for x in absorption)
+    depths = tuple(float(x) for x in np.asarray(fit_depths_m, dtype=np.float64))
+    grid, w = _band_weights(depths, key)
+    v = np.interp(grid, np.asarray(wavelengths_nm, dtype=np.float64),
+                  np.asarray(values, dtype=np.float64))
+    return w @ v
+
+
+@functools.lru_cache(maxsize=16)
+def _water_medium(chl: float, cdom_ratio: float, override: tuple | None) -> WaterMedium:
+    grid = np.arange(SPECTRAL_RANGE_NM[0], SPECTRAL_RANGE_NM[1] + 0.5, SPECTRAL_STEP_NM)
+    a, b, bb = water_iops_spectral(grid, chl, cdom_ratio)
+    key = (tuple(grid), tuple(a))
+    if override is not None:
+        absorption = np.asarray(override, dtype=np.float64)
+    elif chl == 0.0:  # pure sea water: exactly the pure-water fit
+        absorption = effective_absorption_rgb()
+    else:
+        absorption = _effective_absorption(tuple(float(x) for x in DEFAULT_FIT_DEPTHS_M), key)
+    medium = (grid, a)
+    b_rgb = band_average_rgb(grid, b, medium)
+    bb_rgb = band_average_rgb(grid, bb, medium)
+    b_w = seawater_scattering(grid)
+    bw_rgb = band_average_rgb(grid, b_w, medium)
+    bbp_rgb = bb_rgb - 0.5 * bw_rgb
+    bp_rgb = b_rgb - bw_rgb
+    ratio = np.where(bp_rgb > 0.0, bbp_rgb / np.maximum(bp_rgb, 1e-30), 0.0)
+    g = tuple(henyey_greenstein_g(r) if r > 0.0 else 0.0 for r in ratio)
+    as_t = lambda x: tuple(float(v) for v in x)  # noqa: E731
+    return WaterMedium(
+        chlorophyll=chl, absorption=as_t(absorption), scattering=as_t(b_rgb),
+        backscattering=as_t(bb_rgb), molecular_fraction=as_t(bw_rgb / b_rgb),
+        particle_backscatter_ratio=as_t(ratio), particle_g=g,
+    )
+
+
+def water_medium(water_cfg) -> WaterMedium:
+    """The `WaterMedium` of a ``water`` config section (``chlorophyll``, ``cdom_ratio``,
+    ``absorption`` override): spectral IOPs (`water_iops_spectral`) made band-effective.
+
+    Absorption: the single-exponential fit of the spectral transmittance over 0-10 m, as
+    `effective_absorption_rgb` (exactly it for pure sea water); scattering and
+    backscattering: the channel means of `band_average_rgb`.
+    """
+    override = getattr(water_cfg, "absorption", None)
+    key = None if override is None else tuple(float(x) for x in override)
+    return _water_medium(_chlorophyll(getattr(water_cfg, "chlorophyll", 0.0)),
+                         float(getattr(water_cfg, "cdom_ratio", 0.2)), key)
