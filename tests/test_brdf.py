@@ -359,3 +359,165 @@ def test_roughness_with_slope_variance():
     sigma2 = np.array([0.01, 0.0, 0.02, -1.0])
     out = brdf.roughness_with_slope_variance_np(alpha, sigma2)
     np.testing.assert_allclose(out, [np.sqrt(0.02), 0.1, np.sqrt(0.09 + 0.04), 0.3], rtol=1e-6)
+
+
+# --------------------------------------------------------------------------------------
+# Beckmann (Gaussian-slope) microfacets: the sea's unresolved slopes
+# --------------------------------------------------------------------------------------
+# References: Walter et al. 2007 (Beckmann D and its Smith Lambda, erf form), Heitz 2014
+# (the G1 normalisation identity, anisotropic Lambda). Quadratures are over the slope
+# plane with Gauss-Hermite nodes (exact for the Gaussian weight), in float64.
+
+
+def beckmann_lambda_ref(mu, alpha):
+    from scipy.special import erf
+
+    a = mu / (alpha * np.sqrt(1.0 - mu * mu))
+    return 0.5 * (erf(a) - 1.0) + np.exp(-a * a) / (2.0 * a * np.sqrt(np.pi))
+
+
+def slope_nodes(cov, m=48):
+    """Gauss-Hermite nodes (zx, zz) and weights of the bivariate normal N(0, cov)."""
+    x, w = np.polynomial.hermite_e.hermegauss(m)
+    w = w / np.sqrt(2.0 * np.pi)
+    gx, gz = np.meshgrid(x, x, indexing="ij")
+    ww = np.outer(w, w).reshape(-1)
+    chol = np.linalg.cholesky(np.array([[cov[0], cov[2]], [cov[2], cov[1]]]))
+    z = np.stack([gx.reshape(-1), gz.reshape(-1)], axis=-1) @ chol.T
+    return z[:, 0], z[:, 1], ww
+
+
+COVS = [(0.02, 0.02, 0.0), (0.03, 0.008, 0.0), (0.025, 0.012, 0.009), (0.1, 0.04, -0.03)]
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.2, 0.5, 1.0])
+def test_beckmann_d_is_normalised(alpha):
+    # int D(h) (n.h) dw_h = 1: midpoint rule in theta_h (fine near 0), azimuth exact.
+    m = 200000
+    th = (np.arange(m) + 0.5) / m * (0.5 * np.pi)
+    c = np.cos(th).astype(np.float32)
+    d, _, _ = brdf.beckmann_np(c, 1.0, alpha)
+    total = np.sum(d.astype(np.float64) * np.cos(th) * np.sin(th)) * (0.5 * np.pi / m) * 2 * np.pi
+    assert abs(total - 1.0) < 2e-4
+    # And D is the Gaussian slope density over cos^4.
+    tan2 = np.tan(th) ** 2
+    ref = np.exp(-tan2 / alpha**2) / (np.pi * alpha**2 * np.cos(th) ** 4)
+    big = ref > 1e-6 * ref.max()
+    np.testing.assert_allclose(d[big], ref[big], rtol=2e-4)
+
+
+@pytest.mark.parametrize("alpha", [0.02, 0.1, 0.3, 0.8])
+def test_beckmann_lambda_matches_erf_closed_form(alpha):
+    mu = np.cos(np.radians(np.linspace(1.0, 89.9, 200))).astype(np.float32)
+    _, lam, g2 = brdf.beckmann_np(mu, mu, alpha)
+    ref = beckmann_lambda_ref(mu.astype(np.float64), alpha)
+    np.testing.assert_allclose(lam, ref, rtol=2e-4, atol=2e-7)
+    np.testing.assert_allclose(g2, 1.0 / (1.0 + 2.0 * ref), rtol=2e-4)
+    assert np.all(np.diff(lam) >= -1e-7)  # masking grows toward grazing
+
+
+@pytest.mark.parametrize("cov", COVS)
+def test_beckmann_aniso_reduces_and_is_normalised(cov):
+    # Isotropic covariance alpha^2 / 2 per axis: the same D and Lambda as the isotropic form.
+    rng = np.random.default_rng(3)
+    w = random_hemisphere(rng, 400)
+    alpha = 0.3
+    d_a, lam_a = brdf.beckmann_aniso_np(w, (alpha**2 / 2, alpha**2 / 2, 0.0))
+    d_i, lam_i, _ = brdf.beckmann_np(w[:, 1], 1.0, alpha)
+    np.testing.assert_allclose(d_a, d_i, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(lam_a, lam_i, rtol=1e-4, atol=1e-7)
+    # int D(h) (n.h) dw_h = int p(z) dz = 1 over the slope plane (dw_h = cos^3 dz).
+    zx, zz, ww = slope_nodes(cov)
+    h = np.stack([-zx, np.ones_like(zx), -zz], axis=-1)
+    cos_h = 1.0 / np.linalg.norm(h, axis=-1)
+    h = h * cos_h[:, None]
+    d, _ = brdf.beckmann_aniso_np(h, cov)
+    pdf = np.exp(-0.5 * np.einsum("ni,ij,nj->n", np.stack([zx, zz], -1),
+                                  np.linalg.inv([[cov[0], cov[2]], [cov[2], cov[1]]]),
+                                  np.stack([zx, zz], -1)))
+    pdf /= 2 * np.pi * np.sqrt(cov[0] * cov[1] - cov[2] ** 2)
+    # D cos^4 is the density: compare pointwise, and its integral against N(0, cov).
+    np.testing.assert_allclose(d * cos_h**4, pdf, rtol=1e-4, atol=1e-6 * pdf.max())
+    assert abs(np.sum(ww) - 1.0) < 1e-9
+
+
+@pytest.mark.parametrize("cov", COVS)
+@pytest.mark.parametrize("theta_deg", [0.0, 40.0, 70.0, 85.0, 89.0])
+@pytest.mark.parametrize("phi_deg", [0.0, 35.0, 90.0])
+def test_beckmann_g1_normalisation(cov, theta_deg, phi_deg):
+    # Heitz 2014, eq. 18: int G1(v, h) D(h) max(v.h, 0) dw_h = n.v with
+    # G1 = 1 / (1 + Lambda(v)): D and Lambda are consistent (Lambda is exact for Gaussian
+    # slopes). Integrated over the slope plane: D dw_h = p(z) dz / cos(theta_h).
+    th, ph = np.radians(theta_deg), np.radians(phi_deg)
+    v = np.array([np.sin(th) * np.cos(ph), np.cos(th), np.sin(th) * np.sin(ph)])
+    zx, zz, ww = slope_nodes(cov, m=96)
+    h = np.stack([-zx, np.ones_like(zx), -zz], axis=-1)
+    cos_h = 1.0 / np.linalg.norm(h, axis=-1)
+    h = h * cos_h[:, None]
+    _, lam = brdf.beckmann_aniso_np(v, cov)
+    vh = np.maximum(h @ v, 0.0)
+    total = float(np.sum(ww * vh / cos_h)) / (1.0 + float(lam))
+    # The max(v.h, 0) kink limits Gauss-Hermite to ~1e-3 relative at 89 degrees.
+    assert total == pytest.approx(v[1], rel=3e-3, abs=2e-4)
+
+
+@pytest.mark.parametrize("cov", COVS)
+def test_beckmann_specular_reciprocal(cov):
+    rng = np.random.default_rng(11)
+    v = random_hemisphere(rng, 300)
+    l = random_hemisphere(rng, 300)
+    n = np.array([0.2, 0.95, -0.1])
+    n /= np.linalg.norm(n)
+    f_vl = brdf.beckmann_specular_np(n, v, l, cov, eta=ETA_WATER)
+    f_lv = brdf.beckmann_specular_np(n, l, v, cov, eta=ETA_WATER)
+    ok = (v @ n > 0.05) & (l @ n > 0.05)
+    np.testing.assert_allclose(f_vl[ok], f_lv[ok], rtol=1e-4, atol=1e-6)
+    assert np.all(f_vl[~ok & ((v @ n <= 0) | (l @ n <= 0))] == 0.0)
+
+
+def beckmann_albedo_ref(mu, cov, fresnel_eta=None, m=96):
+    """int f cos(l) dl of the Beckmann lobe about +Y, over the slope plane (float64):
+    D G2 F (v.h) / (n.v) / cos(theta_h) p-weighted; the reflected l must leave upward."""
+    v = view_dir(mu)
+    zx, zz, ww = slope_nodes(cov, m)
+    h = np.stack([-zx, np.ones_like(zx), -zz], axis=-1)
+    cos_h = 1.0 / np.linalg.norm(h, axis=-1)
+    h = h * cos_h[:, None]
+    vh = h @ v
+    l = 2.0 * vh[:, None] * h - v
+    ok = (vh > 0.0) & (l[:, 1] > 0.0)
+
+    def lam(w):
+        r2 = w[..., 0] ** 2 + w[..., 2] ** 2
+        s2 = (w[..., 0] ** 2 * cov[0] + w[..., 2] ** 2 * cov[1]
+              + 2 * w[..., 0] * w[..., 2] * cov[2]) / np.maximum(r2, 1e-300)
+        muw = np.clip(w[..., 1], 1e-12, 1.0)
+        return beckmann_lambda_ref(muw, np.sqrt(2.0 * s2))
+
+    g2 = 1.0 / (1.0 + lam(v) + lam(l))
+    f = 1.0
+    if fresnel_eta is not None:
+        r, _ = fresnel_sp_ref(np.arccos(np.clip(vh, 0.0, 1.0)), 1.0, fresnel_eta)
+        f = r
+    return float(np.sum(np.where(ok, ww * f * g2 * vh / (mu * cos_h), 0.0)))
+
+
+@pytest.mark.parametrize("cov", COVS[:3])
+@pytest.mark.parametrize("mu", [0.9, 0.5, 0.2, 0.05])
+def test_beckmann_white_furnace(cov, mu):
+    # F = 1: the single-scattering lobe reflects at most 1 and loses energy toward grazing
+    # only (masking); the Warp BRDF integrated by cosine-weighted quadrature of l agrees
+    # with the slope-plane quadrature of the same model (numpy, scipy erf).
+    m = 800
+    x1, x2 = midpoint_grid(m)
+    ct = np.sqrt(1.0 - x1)
+    st = np.sqrt(x1)
+    l = np.stack([st * np.cos(2 * np.pi * x2), ct, st * np.sin(2 * np.pi * x2)], axis=-1)
+    v = view_dir(mu)
+    f = brdf.beckmann_specular_np(UP, v, l, cov, fresnel=1.0).astype(np.float64)
+    albedo_warp = np.sum(f * np.pi) / (m * m)  # cos-weighted: pdf = cos / pi
+    ref = beckmann_albedo_ref(mu, cov)
+    assert ref <= 1.0 + 1e-6
+    assert albedo_warp == pytest.approx(ref, rel=0.01)
+    if mu >= 0.9:
+        assert ref > 0.995  # near normal view nothing is masked or reflected downward

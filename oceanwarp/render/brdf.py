@@ -1,4 +1,5 @@
-"""Microfacet shading building blocks: GGX, Smith masking, Fresnel, Snell refraction.
+"""Microfacet shading building blocks: GGX, Beckmann (isotropic and anisotropic Gaussian
+slopes, the sea's unresolved waves), Smith masking, Fresnel, Snell refraction.
 
 Every shading term is a Warp ``@wp.func`` so that renderer kernels call exactly the code
 the tests check. Names follow pbrt-v4 (``src/pbrt/util/scattering.h``) and its
@@ -98,6 +99,168 @@ def roughness_with_slope_variance(alpha: float, sigma2: float) -> float:
     equivalence): alpha'^2 / 2 = alpha^2 / 2 + sigma2.
     """
     return wp.sqrt(alpha * alpha + 2.0 * wp.max(sigma2, 0.0))
+
+
+# --------------------------------------------------------------------------------------
+# Beckmann (Gaussian-slope) microfacets, isotropic and anisotropic
+# --------------------------------------------------------------------------------------
+# Sea-surface slopes finer than the grid are a Gaussian random field (Cox and Munk 1954),
+# so their microfacet lobe is Beckmann's: slopes (zx, zz) = (dh/dx, dh/dz) with density
+# p(zx, zz) a bivariate normal of covariance [[var_xx, cov_xz], [cov_xz, var_zz]], and
+# D(h) = p(zx, zz) / cos^4(theta_h), h = (-zx, 1, -zz) / sqrt(1 + zx^2 + zz^2) in the
+# frame of the mean normal (Walter et al. 2007, eq. 25; Bruneton, Neyret, Holzschuch
+# 2010, eq. 6). The isotropic Beckmann alpha has per-axis slope variance alpha^2 / 2.
+# Anisotropic functions take the covariance as ``slope_cov = (var_xx, var_zz, cov_xz)``
+# in the tangent frame of `slope_frame` (world x and z for an upward mean normal).
+
+SLOPE_VAR_MIN = wp.constant(1.0e-12)
+"""Floor on a slope variance (a mirror has 0): keeps the Gaussian finite [1]."""
+SQRT_PI = wp.constant(1.7724538509055159)
+
+
+@wp.func
+def beckmann_d(cos_theta_h: float, alpha: float) -> float:
+    """Isotropic Beckmann NDF exp(-tan^2 / a^2) / (pi a^2 cos^4), int D (n.h) dw_h = 1.
+
+    Walter et al. 2007, eq. 25. D = 0 for microfacets facing away (cos_theta_h <= 0).
+    """
+    if cos_theta_h <= 0.0:
+        return 0.0
+    c2 = cos_theta_h * cos_theta_h
+    a2 = wp.max(alpha * alpha, 2.0 * SLOPE_VAR_MIN)
+    tan2 = wp.max(1.0 - c2, 0.0) / c2
+    return wp.exp(-tan2 / a2) / (wp.pi * a2 * c2 * c2)
+
+
+@wp.func
+def beckmann_lambda(cos_theta: float, alpha: float) -> float:
+    """Smith Lambda of the Beckmann NDF, the exact erf form (Walter et al. 2007, eq. 27 ff.):
+
+    Lambda = (erf(a) - 1) / 2 + exp(-a^2) / (2 a sqrt(pi)),  a = 1 / (alpha tan(theta)),
+
+    written as (exp(-a^2) / (a sqrt(pi)) - erfc(a)) / 2 (no 1 - erf cancellation); 0 at
+    normal incidence and for alpha = 0. Uses |cos_theta|, so it serves both sides.
+    """
+    c2 = wp.max(cos_theta * cos_theta, COS2_MIN)
+    s = wp.sqrt(wp.max(1.0 - c2, 0.0))
+    at = alpha * s  # alpha tan(theta) cos(theta)
+    if at <= 0.0:
+        return 0.0
+    a = wp.sqrt(c2) / at
+    if a > 9.0:  # Lambda < 1e-37: below float32
+        return 0.0
+    return 0.5 * (wp.exp(-a * a) / (a * SQRT_PI) - wp.erfc(a))
+
+
+@wp.func
+def beckmann_g2_height_correlated(cos_v: float, cos_l: float, alpha: float) -> float:
+    """Height-correlated Smith G2 = 1 / (1 + Lambda(v) + Lambda(l)) for Beckmann."""
+    return 1.0 / (1.0 + beckmann_lambda(cos_v, alpha) + beckmann_lambda(cos_l, alpha))
+
+
+@wp.func
+def slope_frame(n: wp.vec3):
+    """Tangent frame (tx, tz) of the mean normal ``n``: tx is world +X projected onto the
+    plane of n (world +Z where n is along X), tz = tx x n, so that (tx, n, tz) is world
+    (x, y, z) for n = +Y. Slope covariances are given in this frame."""
+    ax = wp.vec3(1.0, 0.0, 0.0)
+    if wp.abs(n[0]) > 0.999:
+        ax = wp.vec3(0.0, 0.0, 1.0)
+    tx = wp.normalize(ax - wp.dot(ax, n) * n)
+    tz = wp.cross(tx, n)
+    return tx, tz
+
+
+@wp.func
+def gaussian_slope_pdf(zx: float, zz: float, slope_cov: wp.vec3) -> float:
+    """Bivariate normal density of the slopes (zx, zz) with covariance
+    (var_xx, var_zz, cov_xz) [1]: Cox and Munk's first-order glitter statistics."""
+    vxx = wp.max(slope_cov[0], SLOPE_VAR_MIN)
+    vzz = wp.max(slope_cov[1], SLOPE_VAR_MIN)
+    cxz = slope_cov[2]
+    det = wp.max(vxx * vzz - cxz * cxz, SLOPE_VAR_MIN * SLOPE_VAR_MIN)
+    q = (vzz * zx * zx - 2.0 * cxz * zx * zz + vxx * zz * zz) / det
+    return wp.exp(-0.5 * q) / (2.0 * wp.pi * wp.sqrt(det))
+
+
+@wp.func
+def beckmann_d_aniso(h: wp.vec3, slope_cov: wp.vec3) -> float:
+    """Anisotropic Beckmann NDF D(h) = p(zx, zz) / cos^4(theta_h) of a microfacet normal
+    ``h`` given in the slope frame (x, mean normal, z) = (tx, n, tz); zx = -h.x / h.y,
+    zz = -h.z / h.y. Reduces to `beckmann_d` for var_xx = var_zz = alpha^2 / 2."""
+    hl = wp.length(h)
+    if hl <= 0.0 or h[1] <= 0.0:
+        return 0.0
+    c = h[1] / hl
+    zx = -h[0] / h[1]
+    zz = -h[2] / h[1]
+    c2 = c * c
+    return gaussian_slope_pdf(zx, zz, slope_cov) / (c2 * c2)
+
+
+@wp.func
+def slope_variance_along(w: wp.vec3, slope_cov: wp.vec3) -> float:
+    """Variance of the slope in the azimuth of ``w`` (slope frame): u^T Sigma u with
+    u = (w.x, w.z) / |(w.x, w.z)|; the mean of the two variances where w is the normal."""
+    r2 = w[0] * w[0] + w[2] * w[2]
+    if r2 <= 0.0:
+        return 0.5 * (slope_cov[0] + slope_cov[1])
+    return (w[0] * w[0] * slope_cov[0] + w[2] * w[2] * slope_cov[1]
+            + 2.0 * w[0] * w[2] * slope_cov[2]) / r2
+
+
+@wp.func
+def beckmann_lambda_aniso(w: wp.vec3, slope_cov: wp.vec3) -> float:
+    """Smith Lambda of the anisotropic Beckmann NDF for direction ``w`` (slope frame):
+    the isotropic form with alpha^2 = 2 u^T Sigma u, the slope variance in the azimuth
+    of w (Heitz 2014, "Understanding the masking-shadowing function", sec. 5.3)."""
+    wl = wp.length(w)
+    if wl <= 0.0:
+        return 0.0
+    alpha = wp.sqrt(2.0 * wp.max(slope_variance_along(w, slope_cov), 0.0))
+    return beckmann_lambda(w[1] / wl, alpha)
+
+
+@wp.func
+def to_slope_frame(w: wp.vec3, n: wp.vec3, tx: wp.vec3, tz: wp.vec3) -> wp.vec3:
+    """World direction ``w`` in the slope frame (tx, n, tz) of a mean normal n."""
+    return wp.vec3(wp.dot(w, tx), wp.dot(w, n), wp.dot(w, tz))
+
+
+@wp.func
+def beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3,
+                      fresnel: float) -> float:
+    """Anisotropic Beckmann reflection f = D G2 F / (4 |n.l| |n.v|) about the mean normal
+    ``n`` (covariance in `slope_frame`(n)), height-correlated Smith G2, a given Fresnel
+    factor (1: the white-furnace lobe). Zero unless v and l are on n's side. Does not
+    include the cosine of ``l``. Times (n.l) E_sun it is the glitter radiance
+    E F p(zx, zz) G2 / (4 cos(theta_v) cos^4(beta)) of Cox and Munk (1954)."""
+    cos_v = wp.dot(n, v)
+    cos_l = wp.dot(n, l)
+    if cos_v <= 0.0 or cos_l <= 0.0:
+        return 0.0
+    h = v + l
+    hl = wp.length(h)
+    if hl <= 0.0:
+        return 0.0
+    tx, tz = slope_frame(n)
+    hs = to_slope_frame(h / hl, n, tx, tz)
+    d = beckmann_d_aniso(hs, slope_cov)
+    g = 1.0 / (1.0 + beckmann_lambda_aniso(to_slope_frame(v, n, tx, tz), slope_cov)
+               + beckmann_lambda_aniso(to_slope_frame(l, n, tx, tz), slope_cov))
+    return d * g * fresnel / wp.max(4.0 * cos_v * cos_l, SPECULAR_DENOM_MIN)
+
+
+@wp.func
+def dielectric_beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3,
+                                 eta: float) -> float:
+    """`beckmann_specular` with the exact dielectric Fresnel F(v.h) (``eta`` = n_in/n_out)."""
+    h = v + l
+    hl = wp.length(h)
+    if hl <= 0.0:
+        return 0.0
+    f = fresnel_dielectric(wp.dot(v, h) / hl, eta)
+    return beckmann_specular(n, v, l, slope_cov, f)
 
 
 # --------------------------------------------------------------------------------------
@@ -221,6 +384,119 @@ def dielectric_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, alpha: float, eta: f
     return microfacet_specular(n, v, l, alpha, f)
 
 
+# --------------------------------------------------------------------------------------
+# Rough diffuse: Oren-Nayar (Fujii's form) and its energy-preserving extension (EON)
+# --------------------------------------------------------------------------------------
+
+# Fujii's constants: A = 1 / (1 + FUJII_A sigma) makes the single-scattering lobe's
+# directional albedo at normal incidence A, and the cosine-weighted mean albedo is
+# A (1 + FUJII_MEAN sigma). Y. Fujii, "A tiny improvement of Oren-Nayar reflectance model"
+# (2013, https://mimosa-pudica.net/improved-oren-nayar.html); the same constants in the
+# OpenPBR Surface specification (2024, EON diffuse) and Portsmouth, Kutz, Hill, "EON: A
+# practical energy-preserving rough diffuse BRDF", JCGT 14(1), 2025, eq. 5-8.
+FUJII_A = wp.constant(0.5 - 2.0 / (3.0 * np.pi))
+FUJII_MEAN = wp.constant(2.0 / 3.0 - 28.0 / (15.0 * np.pi))
+
+
+@wp.func
+def _fujii_g(cos_theta: float) -> float:
+    """Fujii's G(theta) = sin(theta - sin cos) + 2/3 (tan (1 - sin^3) - sin), written as
+    sin c (1 + sin + sin^2) / (1 + sin) for tan (1 - sin^3), finite at grazing (c = 0)."""
+    c = wp.clamp(cos_theta, 0.0, 1.0)
+    s = wp.sqrt(wp.max(1.0 - c * c, 0.0))
+    tan_term = s * c * (1.0 + s + s * s) / (1.0 + s)
+    return s * (wp.acos(c) - s * c) + (2.0 / 3.0) * (tan_term - s)
+
+
+@wp.func
+def fujii_oren_nayar(n: wp.vec3, v: wp.vec3, l: wp.vec3, sigma: float) -> float:
+    """Fujii's Oren-Nayar lobe per unit albedo: f / rho = A (1 + sigma s / t) / pi.
+
+    s = l.v - (n.l)(n.v), t = max(n.l, n.v) where s > 0 and 1 otherwise (Fujii 2013),
+    A = 1 / (1 + FUJII_A sigma). ``sigma`` in [0, 1] is the diffuse roughness (OpenPBR's
+    ``base_diffuse_roughness``; not the slope angle of the 1994 paper). Single scattering
+    only: it loses energy as sigma grows (A = 0.78 at sigma = 1). Reciprocal in (v, l);
+    sigma = 0 is Lambert's 1 / pi exactly. Zero when v or l is below the surface. No
+    cosine of l.
+    """
+    cos_v = wp.dot(n, v)
+    cos_l = wp.dot(n, l)
+    if cos_v <= 0.0 or cos_l <= 0.0:
+        return 0.0
+    s = wp.dot(l, v) - cos_l * cos_v
+    st = s
+    if s > 0.0:
+        st = s / wp.max(cos_l, cos_v)
+    a = 1.0 / (1.0 + FUJII_A * sigma)
+    return a * (1.0 + sigma * st) / wp.pi
+
+
+@wp.func
+def fujii_oren_nayar_albedo(cos_theta: float, sigma: float) -> float:
+    """Directional albedo E(mu) = int f_FON / rho (n.l) dl = A + sigma A G(theta) / pi.
+
+    Fujii's closed form (exact for ``fujii_oren_nayar``): A at normal incidence, 1 at
+    grazing, for any sigma.
+    """
+    a = 1.0 / (1.0 + FUJII_A * sigma)
+    return a + sigma * a * _fujii_g(cos_theta) / wp.pi
+
+
+@wp.func
+def fujii_oren_nayar_mean_albedo(sigma: float) -> float:
+    """Cosine-weighted mean of ``fujii_oren_nayar_albedo``: 2 int E(mu) mu dmu =
+    A (1 + FUJII_MEAN sigma) (Fujii 2013)."""
+    return (1.0 + FUJII_MEAN * sigma) / (1.0 + FUJII_A * sigma)
+
+
+@wp.func
+def _eon_multiple_scatter(albedo: wp.vec3, sigma: float) -> wp.vec3:
+    """EON's multiple-scattering albedo rho_ms = rho^2 E_avg / (1 - rho (1 - E_avg))."""
+    e_avg = fujii_oren_nayar_mean_albedo(sigma)
+    return wp.vec3(
+        albedo[0] * albedo[0] * e_avg / (1.0 - albedo[0] * (1.0 - e_avg)),
+        albedo[1] * albedo[1] * e_avg / (1.0 - albedo[1] * (1.0 - e_avg)),
+        albedo[2] * albedo[2] * e_avg / (1.0 - albedo[2] * (1.0 - e_avg)),
+    )
+
+
+@wp.func
+def eon_diffuse(n: wp.vec3, v: wp.vec3, l: wp.vec3, albedo: wp.vec3, sigma: float) -> wp.vec3:
+    """Energy-preserving Oren-Nayar (EON, Portsmouth, Kutz, Hill 2025; OpenPBR's diffuse):
+    f = rho f_FON + rho_ms (1 - E(mu_l)) (1 - E(mu_v)) / (pi (1 - E_avg)).
+
+    The second lobe returns the energy the single-scattering lobe loses, so a white
+    surface (rho = 1) reflects exactly all it receives from any direction (white
+    furnace). Reciprocal in (v, l). The factors 1 - E = sigma A (FUJII_A - G / pi) and
+    1 - E_avg = sigma A (FUJII_A - FUJII_MEAN) are written without cancellation, so the
+    sigma in them divides out and sigma = 0 is Lambert's rho / pi exactly. No cosine of l.
+    """
+    f = fujii_oren_nayar(n, v, l, sigma)
+    if f <= 0.0:
+        return wp.vec3(0.0)
+    single = albedo * f
+    if sigma <= 0.0:
+        return single
+    a = 1.0 / (1.0 + FUJII_A * sigma)
+    lose_v = FUJII_A - _fujii_g(wp.dot(n, v)) / wp.pi
+    lose_l = FUJII_A - _fujii_g(wp.dot(n, l)) / wp.pi
+    w = sigma * a * lose_v * lose_l / ((FUJII_A - FUJII_MEAN) * wp.pi)
+    return single + _eon_multiple_scatter(albedo, sigma) * w
+
+
+@wp.func
+def eon_diffuse_albedo(cos_theta: float, albedo: wp.vec3, sigma: float) -> wp.vec3:
+    """Directional albedo of ``eon_diffuse``: rho E(mu) + rho_ms (1 - E(mu)) (RGB).
+
+    By reciprocity also the radiance it reflects toward a viewer at mu under uniform
+    unit radiance (the ambient of objects and foam). sigma = 0 gives rho.
+    """
+    if sigma <= 0.0:
+        return albedo
+    e = fujii_oren_nayar_albedo(cos_theta, sigma)
+    return albedo * e + _eon_multiple_scatter(albedo, sigma) * (1.0 - e)
+
+
 @wp.func
 def object_brdf(
     n: wp.vec3,
@@ -229,10 +505,18 @@ def object_brdf(
     albedo: wp.vec3,
     roughness: float,
     metallic: float,
+    diffuse_roughness: float = 0.0,
     dielectric_f0: float = DEFAULT_DIELECTRIC_F0,
     alpha_min: float = DEFAULT_ALPHA_MIN,
 ) -> wp.vec3:
-    """Opaque object material: Cook-Torrance GGX specular + Lambert diffuse, times n.l.
+    """Opaque object material: Cook-Torrance GGX specular + EON diffuse, times n.l.
+
+    Arguments: ``n`` the unit shading normal; ``v`` the unit direction toward the viewer
+    and ``l`` toward the light (both pointing away from the surface); ``albedo`` the base
+    colour (RGB, [0, 1]); ``roughness`` the perceptual GGX roughness of the specular lobe
+    [0, 1]; ``metallic`` [0, 1]; ``diffuse_roughness`` the Oren-Nayar sigma [0, 1] of the
+    diffuse lobe (`eon_diffuse`; 0 = Lambert); ``dielectric_f0`` the F0 of non-metals;
+    ``alpha_min`` the floor on GGX alpha.
 
     Returns f(v, l) (n.l) as RGB, zero when ``v`` or ``l`` is below the surface.
     F0 = lerp(dielectric_f0, albedo, metallic), Schlick Fresnel. The specular lobe uses
@@ -241,7 +525,9 @@ def object_brdf(
     grazing view (roughness <= 0.3, n.v = 0.05), because the specular lobe takes F(n.v)
     but the diffuse keeps ~(1 - F0); with F(n.v) the directional albedo stays <= 1 (to
     0.1 %) for all roughness and angles. The price is that the diffuse weight is not
-    reciprocal in (v, l); the microfacet term is.
+    reciprocal in (v, l); the microfacet and the diffuse lobes are. The EON lobe has
+    directional albedo rho for a white surface at every sigma, so that bound holds for any
+    ``diffuse_roughness``.
     alpha = max(roughness^2, alpha_min); the NDF needs no epsilon (see ``ggx_d``), so
     roughness 0.01 keeps its 1 / (pi alpha^2) peak.
     """
@@ -257,7 +543,7 @@ def object_brdf(
     g = smith_g2_height_correlated(cos_v, cos_l, alpha)
     spec = fr * (d * g / wp.max(4.0 * cos_v * cos_l, SPECULAR_DENOM_MIN))
     kd = (wp.vec3(1.0) - fresnel_schlick(cos_v, f0)) * (1.0 - metallic)
-    diffuse = wp.cw_mul(kd, albedo) / wp.pi
+    diffuse = wp.cw_mul(kd, eon_diffuse(n, v, l, albedo, diffuse_roughness))
     return (spec + diffuse) * cos_l
 
 
@@ -351,14 +637,46 @@ def _object_brdf_kernel(
     albedo: wp.array(dtype=wp.vec3),
     roughness: wp.array(dtype=float),
     metallic: wp.array(dtype=float),
+    diffuse_roughness: wp.array(dtype=float),
     dielectric_f0: float,
     alpha_min: float,
     out: wp.array(dtype=wp.vec3),
 ):
     i = wp.tid()
     out[i] = object_brdf(
-        n[i], v[i], l[i], albedo[i], roughness[i], metallic[i], dielectric_f0, alpha_min
+        n[i], v[i], l[i], albedo[i], roughness[i], metallic[i], diffuse_roughness[i],
+        dielectric_f0, alpha_min
     )
+
+
+@wp.kernel
+def _oren_nayar_kernel(
+    n: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    l: wp.array(dtype=wp.vec3),
+    albedo: wp.array(dtype=wp.vec3),
+    sigma: wp.array(dtype=float),
+    fon: wp.array(dtype=float),
+    eon: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    fon[i] = fujii_oren_nayar(n[i], v[i], l[i], sigma[i])
+    eon[i] = eon_diffuse(n[i], v[i], l[i], albedo[i], sigma[i])
+
+
+@wp.kernel
+def _oren_nayar_albedo_kernel(
+    cos_theta: wp.array(dtype=float),
+    albedo: wp.array(dtype=wp.vec3),
+    sigma: wp.array(dtype=float),
+    fon: wp.array(dtype=float),
+    mean: wp.array(dtype=float),
+    eon: wp.array(dtype=wp.vec3),
+):
+    i = wp.tid()
+    fon[i] = fujii_oren_nayar_albedo(cos_theta[i], sigma[i])
+    mean[i] = fujii_oren_nayar_mean_albedo(sigma[i])
+    eon[i] = eon_diffuse_albedo(cos_theta[i], albedo[i], sigma[i])
 
 
 @wp.kernel
@@ -367,6 +685,50 @@ def _slope_variance_kernel(
 ):
     i = wp.tid()
     out[i] = roughness_with_slope_variance(alpha[i], sigma2[i])
+
+
+@wp.kernel
+def _beckmann_kernel(
+    cos_v: wp.array(dtype=float),
+    cos_l: wp.array(dtype=float),
+    alpha: wp.array(dtype=float),
+    d: wp.array(dtype=float),
+    lam: wp.array(dtype=float),
+    g2: wp.array(dtype=float),
+):
+    i = wp.tid()
+    d[i] = beckmann_d(cos_v[i], alpha[i])
+    lam[i] = beckmann_lambda(cos_v[i], alpha[i])
+    g2[i] = beckmann_g2_height_correlated(cos_v[i], cos_l[i], alpha[i])
+
+
+@wp.kernel
+def _beckmann_aniso_kernel(
+    w: wp.array(dtype=wp.vec3),
+    slope_cov: wp.array(dtype=wp.vec3),
+    d: wp.array(dtype=float),
+    lam: wp.array(dtype=float),
+):
+    i = wp.tid()
+    d[i] = beckmann_d_aniso(w[i], slope_cov[i])
+    lam[i] = beckmann_lambda_aniso(w[i], slope_cov[i])
+
+
+@wp.kernel
+def _beckmann_specular_kernel(
+    n: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    l: wp.array(dtype=wp.vec3),
+    slope_cov: wp.array(dtype=wp.vec3),
+    fresnel: wp.array(dtype=float),
+    eta: wp.array(dtype=float),
+    out: wp.array(dtype=float),
+):
+    i = wp.tid()
+    if eta[i] > 0.0:
+        out[i] = dielectric_beckmann_specular(n[i], v[i], l[i], slope_cov[i], eta[i])
+    else:
+        out[i] = beckmann_specular(n[i], v[i], l[i], slope_cov[i], fresnel[i])
 
 
 # --------------------------------------------------------------------------------------
@@ -425,22 +787,66 @@ def object_brdf_np(
     albedo,
     roughness,
     metallic,
+    diffuse_roughness=0.0,
     dielectric_f0: float = DEFAULT_DIELECTRIC_F0,
     alpha_min: float = DEFAULT_ALPHA_MIN,
     device="cpu",
 ) -> np.ndarray:
     """``object_brdf`` elementwise: RGB f (n.l), shape (..., 3)."""
-    shape, (r, m), (nn, vv, ll, al) = _broadcast((roughness, metallic), (n, v, l, albedo))
+    shape, (r, m, dr), (nn, vv, ll, al) = _broadcast(
+        (roughness, metallic, diffuse_roughness), (n, v, l, albedo)
+    )
     return _launch(
         _object_brdf_kernel,
         shape,
-        [nn, vv, ll, al, r, m, float(dielectric_f0), float(alpha_min)],
+        [nn, vv, ll, al, r, m, dr, float(dielectric_f0), float(alpha_min)],
         [(wp.vec3, 3)],
         device,
     )[0]
+
+
+def oren_nayar_np(n, v, l, sigma, albedo=(1.0, 1.0, 1.0), device="cpu"):
+    """(``fujii_oren_nayar`` (...), ``eon_diffuse`` (..., 3)) elementwise (no cosine)."""
+    shape, (s,), (nn, vv, ll, al) = _broadcast((sigma,), (n, v, l, albedo))
+    fon, eon = _launch(_oren_nayar_kernel, shape, [nn, vv, ll, al, s],
+                       [(float, 1), (wp.vec3, 3)], device)
+    return fon, eon
+
+
+def oren_nayar_albedo_np(cos_theta, sigma, albedo=(1.0, 1.0, 1.0), device="cpu"):
+    """(``fujii_oren_nayar_albedo``, ``fujii_oren_nayar_mean_albedo``,
+    ``eon_diffuse_albedo`` (..., 3)) elementwise."""
+    shape, (c, s), (al,) = _broadcast((cos_theta, sigma), (albedo,))
+    return tuple(_launch(_oren_nayar_albedo_kernel, shape, [c, al, s],
+                         [(float, 1), (float, 1), (wp.vec3, 3)], device))
 
 
 def roughness_with_slope_variance_np(alpha, sigma2, device="cpu") -> np.ndarray:
     """``roughness_with_slope_variance`` elementwise."""
     shape, (a, s), _ = _broadcast((alpha, sigma2))
     return _launch(_slope_variance_kernel, shape, [a, s], [(float, 1)], device)[0]
+
+
+def beckmann_np(cos_theta, cos_l, alpha, device="cpu") -> tuple[np.ndarray, ...]:
+    """(``beckmann_d(cos_theta)``, ``beckmann_lambda(cos_theta)``,
+    ``beckmann_g2_height_correlated(cos_theta, cos_l)``) elementwise."""
+    shape, (c, cl, a), _ = _broadcast((cos_theta, cos_l, alpha))
+    return tuple(_launch(_beckmann_kernel, shape, [c, cl, a], [(float, 1)] * 3, device))
+
+
+def beckmann_aniso_np(w, slope_cov, device="cpu") -> tuple[np.ndarray, np.ndarray]:
+    """(``beckmann_d_aniso(w)``, ``beckmann_lambda_aniso(w)``) elementwise for directions
+    ``w`` (..., 3) in the slope frame and covariances (var_xx, var_zz, cov_xz) (..., 3)."""
+    shape, _, (ww, cov) = _broadcast((), (w, slope_cov))
+    d, lam = _launch(_beckmann_aniso_kernel, shape, [ww, cov], [(float, 1)] * 2, device)
+    return d, lam
+
+
+def beckmann_specular_np(n, v, l, slope_cov, fresnel=1.0, eta=None,
+                         device="cpu") -> np.ndarray:
+    """``beckmann_specular`` (given ``fresnel``) or, with ``eta``,
+    ``dielectric_beckmann_specular`` elementwise (no cosine factor)."""
+    e = 0.0 if eta is None else eta
+    shape, (f, ee), (nn, vv, ll, cov) = _broadcast((fresnel, e), (n, v, l, slope_cov))
+    return _launch(_beckmann_specular_kernel, shape, [nn, vv, ll, cov, f, ee], [(float, 1)],
+                   device)[0]
