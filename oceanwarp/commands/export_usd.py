@@ -1,8 +1,13 @@
-"""`oceanwarp export-usd CONFIG -o FILE.usd|.usdc|.usda [--frames SPEC] [--grid N] ...`.
+"""`oceanwarp export-usd CONFIG -o FILE.usd|.usdc|.usda [--frames SPEC] [--grid N|camera]
+[--shot] ...`.
 
 Writes the animated ocean surface as a USD mesh for DCC tools: one file, or with
 `--clips` a small root layer plus one clip layer per frame in ``FILE.clips/`` (memory
 bounded for any number of frames). See `oceanwarp.io.usd` for the stage layout.
+``--grid camera`` meshes the ocean from the render camera (about
+``--pixels-per-vertex`` pixels between vertices on screen); ``--shot`` adds the
+camera, the sun and sky lights (the sky's HDRI as ``FILE.sky.exr`` beside it), the
+scene objects and the render settings (`oceanwarp.pipeline.usd`).
 
 This process authors the stage; by default it also samples every frame (threads across
 all cores within a frame). ``--workers N``, ``--cluster local:N`` or ``--scheduler``
@@ -21,7 +26,15 @@ examples:
   oceanwarp export-usd configs/calm.yaml -o ocean.usda --frames 0-23 --grid 129 --up-axis Z
   oceanwarp export-usd shot.yaml -o shot.usd --frames 1001-1240 --clips --clip-frames 24
   oceanwarp export-usd shot.yaml -o shot.usdc --workers 2 --report usd.json
+  oceanwarp export-usd configs/default.yaml -o shot.usdc --shot --grid camera
+  oceanwarp export-usd configs/buoy.yaml -o shot.usdc --shot --grid camera --pixels-per-vertex 4
 """
+
+
+def _grid(text: str) -> int | str:
+    if text.strip().lower() == "camera":
+        return "camera"
+    return _positive_int(text)
 
 
 def _positive_int(text: str) -> int:
@@ -30,7 +43,8 @@ def _positive_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected a whole number or 'camera', got {text!r}") from None
     if value < 2:
         raise argparse.ArgumentTypeError(f"must be at least 2, got {value}")
     return value
@@ -54,8 +68,22 @@ def setup(p) -> None:
     p.add_argument("-o", "--output", required=True, metavar="FILE.usd",
                    help="output file: .usd or .usdc (binary) or .usda (text)")
     common.add_frames_arg(p, slices=True)
-    p.add_argument("--grid", type=_positive_int, metavar="N",
-                   help="mesh vertices per side (default: ocean.resolution)")
+    p.add_argument("--grid", type=_grid, metavar="N|camera",
+                   help="mesh vertices per side (default: ocean.resolution), or 'camera': "
+                        "a grid from the render camera, --pixels-per-vertex apart on screen")
+    p.add_argument("--lod", choices=("uniform", "camera"), default=None,
+                   help="same as --grid camera (camera) or the N x N grid (uniform)")
+    p.add_argument("--pixels-per-vertex", type=float, default=2.0, metavar="P",
+                   help="camera grid: vertex spacing on screen in pixels (default: 2)")
+    p.add_argument("--coarsen-distance", type=float, default=2000.0, metavar="M",
+                   help="camera grid: distance in metres past which the rings grow "
+                        "coarser (default: 2000)")
+    p.add_argument("--shot", action="store_true",
+                   help="also write the camera, the sun (DistantLight), the sky (DomeLight "
+                        "on FILE.sky.exr beside it), the scene objects and render settings")
+    p.add_argument("--hdri-width", type=int, default=1024, metavar="W",
+                   help="with --shot: width of the sky's latlong HDRI, W x W/2 (default: "
+                        "1024)")
     p.add_argument("--extent", type=_length, nargs=2, metavar=("X", "Z"),
                    help="meshed area in metres, centred on the origin "
                         "(default: one patch, ocean.patch_size square)")
@@ -82,31 +110,48 @@ def run(args, console: common.Console) -> int:
         raise common.CommandError(f"--clip-frames: must be >= 1, got {args.clip_frames}")
     if args.clip_frames != 1 and not args.clips:
         raise common.CommandError("--clip-frames needs --clips")
+    lod = "camera" if args.grid == "camera" or args.lod == "camera" else "uniform"
+    if args.lod == "uniform" and args.grid == "camera":
+        raise common.CommandError("--lod uniform contradicts --grid camera")
+    if lod == "camera" and args.extent:
+        raise common.CommandError("--extent applies to the uniform grid, not --grid camera")
+    if not (args.pixels_per_vertex > 0 and args.pixels_per_vertex < float("inf")):
+        raise common.CommandError(
+            f"--pixels-per-vertex: must be > 0, got {args.pixels_per_vertex:g}")
     common.resolve_device(args.device)
     from oceanwarp.io import usd
-    from oceanwarp.pipeline.usd import export_usd
+    from oceanwarp.pipeline.usd import export_usd, plan_camera_grid
 
+    grid = args.grid if isinstance(args.grid, int) else None
     options = usd.ExportOptions.from_config(
-        cfg, grid=args.grid, extent=tuple(args.extent) if args.extent else None,
-        up_axis=args.up_axis, clips=args.clips, clip_frames=args.clip_frames)
+        cfg, grid=grid, extent=tuple(args.extent) if args.extent else None,
+        up_axis=args.up_axis, clips=args.clips, clip_frames=args.clip_frames, lod=lod,
+        pixels_per_vertex=args.pixels_per_vertex, coarsen_distance=args.coarsen_distance,
+        shot=args.shot, hdri_size=(args.hdri_width, args.hdri_width // 2))
     try:
         options.check()
+        if lod == "camera":
+            options = plan_camera_grid(cfg, frames, options)
     except ValueError as e:
         raise common.CommandError(str(e)) from None
     if args.workers is None and args.scheduler is None and args.cluster is None:
         args.workers = 1  # the stage is authored here; frame workers are opt-in
     plan = common.parallel_plan(args, len(frames))
+    import dataclasses
+    import math
+
     from oceanwarp.pipeline import resources
 
-    resources.check(resources.usd_estimate(cfg, options, len(frames), plan),
+    sized = dataclasses.replace(options, grid=math.isqrt(options.vertices - 1) + 1)
+    resources.check(resources.usd_estimate(cfg, sized, len(frames), plan),
                     "lower --grid" if args.clips else
                     "lower --grid, export fewer frames, or use --clips")
     from oceanwarp.scheduler import SchedulerError
 
     record = common.RunRecord(args, console, "export-usd", cfg)
-    console.debug(f"export-usd: {options.grid}x{options.grid} vertices over "
-                  f"{options.extent[0]:g} x {options.extent[1]:g} m, up axis "
-                  f"{options.up_axis}, device {args.device}, into {out}")
+    layout = _layout(options)
+    console.debug(f"export-usd: {layout}, up axis {options.up_axis}, device "
+                  f"{args.device}, into {out}")
     try:
         with record.timing():
             result = export_usd(cfg, out, frames, options, device=args.device,
@@ -114,9 +159,24 @@ def run(args, console: common.Console) -> int:
     except SchedulerError as e:
         raise common.CommandError(str(e), common.EXIT_FAILED) from None
     mb = result.bytes / 1e6
-    layout = f" + {usd.clip_folder(out).name}/" if args.clips else ""
-    items = [{"frame": f, "outputs": {"usd": str(out)}} for f in frames]
+    folder = f" + {usd.clip_folder(out).name}/" if args.clips else ""
+    outputs = {"usd": str(out)}
+    if options.shot:
+        outputs["hdri"] = str(usd.hdri_path(out))
+        folder += f" + {usd.hdri_path(out).name}"
+    items = [{"frame": f, "outputs": dict(outputs), "vertices": result.vertices,
+              "mesh_bytes": result.mesh_bytes_per_frame} for f in frames]
     record.finish(items, result.frames,
-                  f"wrote {out}{layout}: {result.frames} frame(s), "
-                  f"{options.grid}x{options.grid} vertices, {mb:.1f} MB")
+                  f"wrote {out}{folder}: {result.frames} frame(s), {layout}, "
+                  f"{result.mesh_bytes_per_frame / 1e6:.2f} MB of mesh per frame, "
+                  f"{mb:.1f} MB")
     return common.EXIT_OK
+
+
+def _layout(options) -> str:
+    if options.lod == "camera":
+        p = options.camera_grid
+        return (f"camera grid {p.rings} rings x {p.sectors} sectors = {p.vertices} "
+                f"vertices at {p.pixels_per_vertex:g} px")
+    return (f"{options.grid}x{options.grid} vertices over {options.extent[0]:g} x "
+            f"{options.extent[1]:g} m")

@@ -45,13 +45,13 @@ import re
 import shutil
 import tempfile
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 try:
-    from pxr import Gf, Kind, Sdf, Tf, Usd, UsdGeom, UsdShade, Vt
+    from pxr import Gf, Kind, Sdf, Tf, Usd, UsdGeom, UsdLux, UsdRender, UsdShade, Vt
 except ImportError as e:  # pragma: no cover - usd-core is a dependency
     raise ImportError("USD export needs usd-core: pip install usd-core") from e
 
@@ -104,6 +104,26 @@ class ExportOptions:
     """Frames per clip layer when `clips` [1]."""
     velocity_dt: float = VELOCITY_DT
     """Half-step of the velocity central difference [s]."""
+    lod: str = "uniform"
+    """Mesh layout: "uniform" (`grid` x `grid` over `extent`) or "camera" (a polar grid
+    from the camera, `oceanwarp.ocean.grid.camera_grid_plan`)."""
+    pixels_per_vertex: float = 2.0
+    """Camera grid: on-screen vertex spacing [px]."""
+    coarsen_distance: float = 2000.0
+    """Camera grid: distance past which the rings coarsen [m]."""
+    camera_grid: object = None
+    """Camera grid: its `CameraGridPlan` (filled in by `oceanwarp.pipeline.usd`)."""
+    shot: bool = False
+    """Write the shot beside the ocean: camera, sun, sky dome, objects, render settings."""
+    hdri_size: tuple[int, int] = (1024, 512)
+    """Width and height of the sky dome's latlong HDRI [px]."""
+
+    @property
+    def vertices(self) -> int:
+        """Vertices of the mesh [1]."""
+        if self.lod == "camera" and self.camera_grid is not None:
+            return int(self.camera_grid.vertices)
+        return int(self.grid) ** 2
 
     @classmethod
     def from_config(cls, cfg, grid: int | None = None,
@@ -123,6 +143,15 @@ class ExportOptions:
             raise ValueError(f"clip frames must be >= 1, got {self.clip_frames}")
         if not self.velocity_dt > 0:
             raise ValueError(f"velocity dt must be > 0, got {self.velocity_dt}")
+        if self.lod not in ("uniform", "camera"):
+            raise ValueError(f"--grid: must be a vertex count or 'camera', got {self.lod!r}")
+        if not (self.pixels_per_vertex > 0 and np.isfinite(self.pixels_per_vertex)):
+            raise ValueError(f"--pixels-per-vertex: must be > 0, got {self.pixels_per_vertex}")
+        if not (self.coarsen_distance > 0 and np.isfinite(self.coarsen_distance)):
+            raise ValueError(f"--coarsen-distance: must be > 0 m, got {self.coarsen_distance}")
+        w, h = self.hdri_size
+        if not (w >= 8 and h >= 4 and w == 2 * h and w % 4 == 0):
+            raise ValueError(f"HDRI size must be 2N x N with N >= 4 and N even, got {w}x{h}")
 
 
 # ----------------------------------------------------------------------------- frames
@@ -147,6 +176,61 @@ class FrameSample:
     velocities: np.ndarray  # (V, 3) [m/s]
     foam: np.ndarray  # (V,) coverage in [0, 1]
     extent: np.ndarray  # (2, 3): min and max corner of the points [m]
+    primvars: dict = field(default_factory=dict)
+    """More per-vertex float primvars, time-sampled: name -> (V,) float32 (the camera
+    grid's ``roughness`` and ``jacobian``)."""
+    objects: list | None = None
+    """With a shot: each scene object's 4 x 4 local-to-stage matrix (USD row vectors)."""
+
+
+@dataclass
+class ShotCamera:
+    """The render camera, per exported frame (stage frame)."""
+
+    matrices: list  # 4 x 4 camera-to-stage per frame (USD row vectors; looks down -Z)
+    focal_lengths: list  # per frame [tenths of a metre], with the apertures below
+    horizontal_aperture: float  # [tenths of a metre]
+    vertical_aperture: float  # [tenths of a metre]
+    clipping: tuple[float, float]  # near, far [m]
+    animated: bool = False  # time-sample the transform and focal length
+
+
+@dataclass
+class ShotObject:
+    """One scene object (a UsdGeom gprim with its own UsdPreviewSurface)."""
+
+    name: str
+    shape: str  # sphere | box | capsule
+    size: tuple  # sphere: radius in x; box: half extents; capsule: radius x, half length y
+    albedo: tuple
+    roughness: float
+    metallic: float
+    floating: bool  # time-sampled transforms (from the FrameSamples)
+    matrix: np.ndarray  # 4 x 4 local-to-stage of a fixed object (USD row vectors)
+
+
+@dataclass
+class Shot:
+    """What `export-usd --shot` writes beside the ocean (host data, stage frame)."""
+
+    camera: ShotCamera
+    resolution: tuple[int, int]
+    sun_matrix: np.ndarray  # 4 x 4: the DistantLight's -Z is the direction light travels
+    sun_angle: float  # angular diameter [deg]
+    sun_color: tuple  # linear sRGB, luminance 1
+    sun_intensity: float  # normal illuminance [E0] (inputs:normalize = true)
+    dome_matrix: np.ndarray  # 4 x 4: the dome's +Y pole on the stage's up axis
+    hdri: np.ndarray  # H x W x 3 float32 latlong radiance [E0/sr], OpenEXR orientation
+    hdri_metadata: dict
+    objects: list = field(default_factory=list)
+    blender: dict = field(default_factory=dict)
+    """Values `tools/blender_import_shot.py` reads back (userProperties on the camera)."""
+
+
+def hdri_path(path: str | Path) -> Path:
+    """The sky dome's HDRI beside stage `path`: ``NAME.sky.exr``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.sky.exr")
 
 
 # ----------------------------------------------------------------------------- authoring
@@ -181,10 +265,22 @@ def _stage_metadata(stage: Usd.Stage, cfg, options: ExportOptions, frames: list[
             "extent": Gf.Vec2d(*options.extent),
         }
     }
+    if options.lod == "camera" and options.camera_grid is not None:
+        plan = options.camera_grid
+        data = dict(layer.customLayerData)
+        data["oceanwarp"] = {**data["oceanwarp"], "lod": "camera",
+                             "vertices": int(plan.vertices), "rings": int(plan.rings),
+                             "sectors": int(plan.sectors),
+                             "pixelsPerVertex": float(plan.pixels_per_vertex),
+                             "coarsenDistance": float(plan.coarsen_distance)}
+        layer.customLayerData = data
 
 
-def _define_scene(stage: Usd.Stage, cfg, topology: MeshTopology) -> UsdGeom.Mesh:
-    """The hierarchy, material and everything of the mesh that is not time-sampled."""
+def _define_scene(stage: Usd.Stage, cfg, topology: MeshTopology,
+                  primvars: tuple[str, ...] = ()) -> UsdGeom.Mesh:
+    """The hierarchy, material and everything of the mesh that is not time-sampled;
+    `primvars` names the extra per-vertex float primvars (a ``roughness`` one drives the
+    material's roughness through a UsdPrimvarReader_float)."""
 
     root = UsdGeom.Xform.Define(stage, ROOT_PATH)
     Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
@@ -201,6 +297,13 @@ def _define_scene(stage: Usd.Stage, cfg, topology: MeshTopology) -> UsdGeom.Mesh
     shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
     shader.CreateInput("ior", Sdf.ValueTypeNames.Float).Set(float(water.ior))
     shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(OPACITY)
+    if "roughness" in primvars:
+        reader = UsdShade.Shader.Define(stage, f"{MATERIAL_PATH}/RoughnessReader")
+        reader.CreateIdAttr("UsdPrimvarReader_float")
+        reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("roughness")
+        reader.CreateInput("fallback", Sdf.ValueTypeNames.Float).Set(float(water.roughness))
+        shader.GetInput("roughness").ConnectToSource(
+            reader.CreateOutput("result", Sdf.ValueTypeNames.Float))
     material.CreateSurfaceOutput().ConnectToSource(
         shader.CreateOutput("surface", Sdf.ValueTypeNames.Token))
 
@@ -210,31 +313,38 @@ def _define_scene(stage: Usd.Stage, cfg, topology: MeshTopology) -> UsdGeom.Mesh
     mesh.CreateOrientationAttr(UsdGeom.Tokens.rightHanded)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([color]))
-    primvars = UsdGeom.PrimvarsAPI(mesh)
-    primvars.CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
                            UsdGeom.Tokens.vertex).Set(Vt.Vec2fArray.FromNumpy(topology.uvs))
     # Declared here (with their interpolation, which clips cannot carry), sampled later.
-    _sampled_attributes(mesh, declare=True)
+    _sampled_attributes(mesh, declare=True, primvars=primvars)
     UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
     return mesh
 
 
-def _sampled_attributes(mesh: UsdGeom.Mesh, declare: bool = False):
-    """(points, normals, velocities, extent, foam) attributes of `mesh`, created if needed."""
+def _sampled_attributes(mesh: UsdGeom.Mesh, declare: bool = False,
+                        primvars: tuple[str, ...] = ()):
+    """(points, normals, velocities, extent, foam, {name: primvar attribute}) attributes
+    of `mesh`, created if needed."""
     points = mesh.CreatePointsAttr()
     normals = mesh.CreateNormalsAttr()
     velocities = mesh.CreateVelocitiesAttr()
     extent = mesh.CreateExtentAttr()
-    foam = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("foam", Sdf.ValueTypeNames.FloatArray)
+    api = UsdGeom.PrimvarsAPI(mesh)
+    foam = api.CreatePrimvar("foam", Sdf.ValueTypeNames.FloatArray)
+    extra = {name: api.CreatePrimvar(name, Sdf.ValueTypeNames.FloatArray)
+             for name in primvars}
     if declare:
         mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
         foam.SetInterpolation(UsdGeom.Tokens.vertex)
-    return points, normals, velocities, extent, foam.GetAttr()
+        for pv in extra.values():
+            pv.SetInterpolation(UsdGeom.Tokens.vertex)
+    return (points, normals, velocities, extent, foam.GetAttr(),
+            {name: pv.GetAttr() for name, pv in extra.items()})
 
 
 def author_sample(attrs, sample: FrameSample) -> None:
     """Write one frame's samples at time code = frame number."""
-    points, normals, velocities, extent, foam = attrs
+    points, normals, velocities, extent, foam, extra = attrs
     t = Usd.TimeCode(float(sample.frame))
     points.Set(Vt.Vec3fArray.FromNumpy(sample.points), t)
     normals.Set(Vt.Vec3fArray.FromNumpy(sample.normals), t)
@@ -242,6 +352,133 @@ def author_sample(attrs, sample: FrameSample) -> None:
     extent.Set(Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(sample.extent,
                                                             dtype=np.float32)), t)
     foam.Set(Vt.FloatArray.FromNumpy(sample.foam), t)
+    for name, attr in extra.items():
+        attr.Set(Vt.FloatArray.FromNumpy(np.ascontiguousarray(sample.primvars[name],
+                                                              dtype=np.float32)), t)
+
+
+CAMERA_PATH = "/Shot/Camera"
+SUN_PATH = "/Shot/Lights/Sun"
+DOME_PATH = "/Shot/Lights/Sky"
+OBJECTS_PATH = "/Shot/Objects"
+SHOT_LOOKS_PATH = "/Shot/Looks"
+RENDER_SETTINGS_PATH = "/Render/Settings"
+
+
+def _matrix(m) -> Gf.Matrix4d:
+    return Gf.Matrix4d(*(float(x) for x in np.asarray(m, dtype=np.float64).reshape(-1)))
+
+
+def _set_transform(prim, matrices: dict | None = None, matrix=None) -> None:
+    """One xformOp:transform: a default `matrix` or time samples {frame: matrix}."""
+    op = UsdGeom.Xformable(prim).AddTransformOp()
+    if matrices:
+        for f, m in matrices.items():
+            op.Set(_matrix(m), Usd.TimeCode(float(f)))
+    else:
+        op.Set(_matrix(matrix))
+
+
+def _preview_material(stage, path: str, albedo, roughness: float, metallic: float):
+    material = UsdShade.Material.Define(stage, path)
+    shader = UsdShade.Shader.Define(stage, f"{path}/PreviewSurface")
+    shader.CreateIdAttr("UsdPreviewSurface")
+    shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(
+        Gf.Vec3f(*(float(c) for c in albedo)))
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(float(roughness))
+    shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(float(metallic))
+    material.CreateSurfaceOutput().ConnectToSource(
+        shader.CreateOutput("surface", Sdf.ValueTypeNames.Token))
+    return material
+
+
+def _author_shot(stage: Usd.Stage, shot: Shot, frames: list[int], object_samples: dict,
+                 hdri_asset: str) -> None:
+    """Camera, lights, objects and render settings of `shot`; `object_samples` maps a
+    floating object's index to {frame: matrix}."""
+    UsdGeom.Xform.Define(stage, "/Shot")
+    UsdGeom.Scope.Define(stage, "/Shot/Lights")
+    cam = shot.camera
+    camera = UsdGeom.Camera.Define(stage, CAMERA_PATH)
+    camera.CreateProjectionAttr(UsdGeom.Tokens.perspective)
+    camera.CreateHorizontalApertureAttr(float(cam.horizontal_aperture))
+    camera.CreateVerticalApertureAttr(float(cam.vertical_aperture))
+    camera.CreateClippingRangeAttr(Gf.Vec2f(*(float(c) for c in cam.clipping)))
+    focal = camera.CreateFocalLengthAttr()
+    if cam.animated:
+        _set_transform(camera.GetPrim(), dict(zip(frames, cam.matrices, strict=True)))
+        for f, fl in zip(frames, cam.focal_lengths, strict=True):
+            focal.Set(float(fl), Usd.TimeCode(float(f)))
+    else:
+        _set_transform(camera.GetPrim(), matrix=cam.matrices[0])
+        focal.Set(float(cam.focal_lengths[0]))
+    prim = camera.GetPrim()
+    for key, value in shot.blender.items():
+        if isinstance(value, bool | int):
+            prim.CreateAttribute(f"userProperties:oceanwarp:{key}", Sdf.ValueTypeNames.Int,
+                                 custom=True).Set(int(value))
+        elif isinstance(value, float):
+            prim.CreateAttribute(f"userProperties:oceanwarp:{key}",
+                                 Sdf.ValueTypeNames.Double, custom=True).Set(value)
+        elif isinstance(value, str):
+            prim.CreateAttribute(f"userProperties:oceanwarp:{key}",
+                                 Sdf.ValueTypeNames.String, custom=True).Set(value)
+        else:  # Blender 4.2 imports scalar user properties only: one per component
+            for i, x in enumerate(value):
+                prim.CreateAttribute(f"userProperties:oceanwarp:{key}_{i}",
+                                     Sdf.ValueTypeNames.Double, custom=True).Set(float(x))
+
+    sun = UsdLux.DistantLight.Define(stage, SUN_PATH)
+    sun.CreateAngleAttr(float(shot.sun_angle))
+    sun.CreateIntensityAttr(float(shot.sun_intensity))
+    sun.CreateExposureAttr(0.0)
+    sun.CreateNormalizeAttr(True)
+    sun.CreateColorAttr(Gf.Vec3f(*(float(c) for c in shot.sun_color)))
+    _set_transform(sun.GetPrim(), matrix=shot.sun_matrix)
+
+    dome = UsdLux.DomeLight.Define(stage, DOME_PATH)
+    dome.CreateTextureFileAttr(Sdf.AssetPath(hdri_asset))
+    dome.CreateTextureFormatAttr(UsdLux.Tokens.latlong)
+    dome.CreateIntensityAttr(1.0)
+    dome.CreateExposureAttr(0.0)
+    _set_transform(dome.GetPrim(), matrix=shot.dome_matrix)
+
+    if shot.objects:
+        UsdGeom.Scope.Define(stage, OBJECTS_PATH)
+        UsdGeom.Scope.Define(stage, SHOT_LOOKS_PATH)
+    for i, obj in enumerate(shot.objects):
+        path = f"{OBJECTS_PATH}/{obj.name}"
+        size = [float(x) for x in obj.size]
+        if obj.shape == "box":
+            gprim = UsdGeom.Cube.Define(stage, path)
+            gprim.CreateSizeAttr(2.0)  # the transform scales it to the half extents
+            gprim.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-1.0), Gf.Vec3f(1.0)]))
+        elif obj.shape == "capsule":
+            gprim = UsdGeom.Capsule.Define(stage, path)
+            gprim.CreateRadiusAttr(size[0])
+            gprim.CreateHeightAttr(2.0 * size[1])
+            gprim.CreateAxisAttr(UsdGeom.Tokens.y)
+            gprim.CreateExtentAttr(Vt.Vec3fArray([
+                Gf.Vec3f(-size[0], -size[0] - size[1], -size[0]),
+                Gf.Vec3f(size[0], size[0] + size[1], size[0])]))
+        else:
+            gprim = UsdGeom.Sphere.Define(stage, path)
+            gprim.CreateRadiusAttr(size[0])
+            gprim.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-size[0]), Gf.Vec3f(size[0])]))
+        gprim.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(
+            Vt.Vec3fArray([Gf.Vec3f(*(float(c) for c in obj.albedo))]))
+        samples = object_samples.get(i) if obj.floating else None
+        _set_transform(gprim.GetPrim(), samples, obj.matrix)
+        material = _preview_material(stage, f"{SHOT_LOOKS_PATH}/{obj.name}", obj.albedo,
+                                     obj.roughness, obj.metallic)
+        UsdShade.MaterialBindingAPI.Apply(gprim.GetPrim()).Bind(material)
+
+    settings = UsdRender.Settings.Define(stage, RENDER_SETTINGS_PATH)
+    settings.CreateResolutionAttr(Gf.Vec2i(*(int(r) for r in shot.resolution)))
+    settings.CreatePixelAspectRatioAttr(1.0)
+    settings.CreateCameraRel().SetTargets([Sdf.Path(CAMERA_PATH)])
+    UsdGeom.Scope.Define(stage, "/Render")
+    stage.SetMetadata("renderSettingsPrimPath", RENDER_SETTINGS_PATH)
 
 
 _SYSTEM_REASONS = tuple(os.strerror(n) for n in (
@@ -371,29 +608,82 @@ def _publish_mode(path: Path) -> None:
 # ----------------------------------------------------------------------------- writers
 
 
+def primvar_names(options: ExportOptions) -> tuple[str, ...]:
+    """The extra per-vertex primvars of a layout: the camera grid's roughness (the
+    unresolved slopes as a perceptual roughness) and Jacobian."""
+    return ("roughness", "jacobian") if options.lod == "camera" else ()
+
+
 def write_stage(path: Path, samples, frames: list[int], cfg, options: ExportOptions,
-                topology: MeshTopology, bar) -> list[Path]:
+                topology: MeshTopology, bar, shot: Shot | None = None) -> list[Path]:
     """Author `samples` (FrameSamples in the order of `frames`) of a mesh of `topology`
-    into `path`, atomically, as one file or as value clips per `options`; returns every
-    file written, the root layer last."""
+    into `path`, atomically, as one file or as value clips per `options`, with `shot`
+    beside it (its HDRI published with the stage, or neither); returns every file
+    written, the root layer last."""
     write = _write_clips if options.clips else _write_single
     remove_stale_temporaries(path)
-    return write(Path(path), samples, frames, cfg, options, topology, bar)
+    return write(Path(path), samples, frames, cfg, options, topology, bar, shot)
 
 
-def _write_single(path: Path, samples, frames: list[int], cfg,
-                  options: ExportOptions, topology: MeshTopology, bar) -> list[Path]:
-    with _published(path) as tmp, _held(tmp):
-        stage = Usd.Stage.CreateNew(str(tmp))
-        _stage_metadata(stage, cfg, options, frames)
-        attrs = _sampled_attributes(_define_scene(stage, cfg, topology))
-        for f in frames:
-            author_sample(attrs, next(samples))
-            bar.advance(f"frame {f}")
-        _save(stage.GetRootLayer(), path)
-        del attrs, stage
-        _publish_mode(tmp)
-    return [path]
+class _ObjectSamples:
+    """Collects the floating objects' matrices of the streamed FrameSamples."""
+
+    def __init__(self, shot: Shot | None):
+        self.floating = [i for i, o in enumerate(shot.objects) if o.floating] if shot else []
+        self.samples: dict = {i: {} for i in self.floating}
+
+    def add(self, sample: FrameSample) -> FrameSample:
+        for i in self.floating:
+            self.samples[i][sample.frame] = sample.objects[i]
+        return sample
+
+
+@contextmanager
+def _pending_hdri(path: Path, shot: Shot | None):
+    """Write the shot's HDRI under a temporary name beside `path` (locked, so no other
+    export removes it); yields a function that publishes it under its final name (call
+    it just before the stage is renamed). Removed if the block fails."""
+    if shot is None:
+        yield lambda: None, []
+        return
+    from oceanwarp.io.images import write_exr
+
+    final = hdri_path(path)
+    pending = path.with_name(f".{path.name}.sky-{os.getpid()}.tmp.exr")
+    meta = {k.split(":", 1)[-1]: v for k, v in shot.hdri_metadata.items()}
+    try:
+        write_exr(pending, shot.hdri, meta)
+    except ImageIOError as e:
+        pending.unlink(missing_ok=True)
+        raise UsdExportError(str(e).replace(str(pending), str(final))) from None
+    try:
+        with _held(pending):
+            yield lambda: os.replace(pending, final), [final]
+    finally:
+        pending.unlink(missing_ok=True)
+
+
+def _write_single(path: Path, samples, frames: list[int], cfg, options: ExportOptions,
+                  topology: MeshTopology, bar, shot: Shot | None = None) -> list[Path]:
+    objects = _ObjectSamples(shot)
+    with _pending_hdri(path, shot) as (publish_hdri, extra):
+        with _published(path) as tmp, _held(tmp):
+            stage = Usd.Stage.CreateNew(str(tmp))
+            _stage_metadata(stage, cfg, options, frames)
+            attrs = _sampled_attributes(_define_scene(stage, cfg, topology,
+                                                      primvar_names(options)),
+                                        primvars=primvar_names(options))
+            for f in frames:
+                author_sample(attrs, objects.add(next(samples)))
+                bar.advance(f"frame {f}")
+            if shot is not None:
+                _author_shot(stage, shot, frames, objects.samples,
+                             f"./{hdri_path(path).name}")
+            _save(stage.GetRootLayer(), path)
+            del attrs, stage
+            _publish_mode(tmp)
+            publish_hdri()
+    return [*extra, path]
 
 
 @contextmanager
@@ -414,8 +704,17 @@ def clip_folder(path: str | Path) -> Path:
     return path.with_name(path.stem + CLIP_FOLDER_SUFFIX)
 
 
-def _write_clips(path: Path, samples, frames: list[int], cfg,
-                 options: ExportOptions, topology: MeshTopology, bar) -> list[Path]:
+def _write_clips(path: Path, samples, frames: list[int], cfg, options: ExportOptions,
+                 topology: MeshTopology, bar, shot: Shot | None = None) -> list[Path]:
+    with _pending_hdri(path, shot) as (publish_hdri, extra):
+        return _write_clips_with(path, samples, frames, cfg, options, topology, bar, shot,
+                                 publish_hdri, extra)
+
+
+def _write_clips_with(path: Path, samples, frames: list[int], cfg, options: ExportOptions,
+                      topology: MeshTopology, bar, shot, publish_hdri, extra) -> list[Path]:
+    objects = _ObjectSamples(shot)
+    samples = (objects.add(s) for s in samples)
     folder = clip_folder(path)
     rel = f"./{folder.name}"
     work = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=path.parent))
@@ -451,11 +750,14 @@ def _write_clips(path: Path, samples, frames: list[int], cfg,
         clips.SetClipActive(Vt.Vec2dArray([Gf.Vec2d(c[0], i) for i, c in enumerate(chunks)]))
         clips.SetClipTimes(Vt.Vec2dArray([Gf.Vec2d(f, f) for f in frames]))
         clips.SetClipManifestAssetPath(Sdf.AssetPath(f"{rel}/{MANIFEST_NAME}"))
+        if shot is not None:
+            _author_shot(root, shot, frames, objects.samples, f"./{hdri_path(path).name}")
         _save(root.GetRootLayer(), path)
         del clips, root
         _publish_mode(tmp)
+        publish_hdri()
     files = [folder / TOPOLOGY_NAME, *(folder / n for n in names), folder / MANIFEST_NAME]
-    return [*files, path]
+    return [*extra, *files, path]
 
 
 def _author_clips(work: Path, folder: Path, samples, frames: list[int], cfg,
@@ -464,7 +766,7 @@ def _author_clips(work: Path, folder: Path, samples, frames: list[int], cfg,
     `folder`); returns the clip file names and the frame chunks."""
     stage = Usd.Stage.CreateNew(str(work / TOPOLOGY_NAME))
     _stage_metadata(stage, cfg, options, frames)
-    _define_scene(stage, cfg, topology)
+    _define_scene(stage, cfg, topology, primvar_names(options))
     _save(stage.GetRootLayer(), folder / TOPOLOGY_NAME)
     del stage
 
@@ -475,7 +777,8 @@ def _author_clips(work: Path, folder: Path, samples, frames: list[int], cfg,
         name = frame_name(CLIP_STEM, chunk[0], "usdc")
         clip = Usd.Stage.CreateNew(str(work / name))
         _layer_metadata(clip.GetRootLayer(), cfg, chunk[0], chunk[-1])
-        attrs = _sampled_attributes(UsdGeom.Mesh(clip.OverridePrim(MESH_PATH)))
+        attrs = _sampled_attributes(UsdGeom.Mesh(clip.OverridePrim(MESH_PATH)),
+                                    primvars=primvar_names(options))
         for f in chunk:
             author_sample(attrs, next(samples))
             bar.advance(f"frame {f}")
