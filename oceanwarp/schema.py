@@ -258,12 +258,52 @@ class Sun(Strict):
                                 le=20.0)
 
 
+class SkyModelType(StrEnum):
+    physical = "physical"
+    preetham = "preetham"
+
+
+PREETHAM_FOG_DENSITY = 2.0e-5
+"""The Preetham model's aerial perspective extinction when sky.fog_density is null [1/m]."""
+
+
 class Sky(Strict):
-    turbidity: StrictFloat = F(2.5, "Preetham turbidity [1] (2 clear, 10 hazy).", ge=1.7, le=10.0)
+    model: SkyModelType = F(
+        SkyModelType.physical, "Sky model: physical (spectral Rayleigh, Mie and ozone "
+        "atmosphere with multiple scattering, Hillaire 2020) or preetham (the 1999 fit).")
+    turbidity: StrictFloat = F(2.5, "Preetham turbidity [1] (2 clear, 10 hazy); preetham "
+                               "model only.", ge=1.7, le=10.0)
+    aerosol: StrictFloat = F(
+        30.0, "Aerosol load of the physical model as the meteorological visibility at sea "
+        "level [km] (Koschmieder, 550 nm): 10 hazy, 30 clear (about Preetham turbidity "
+        "2.5), 100 very clear; at most 320 (air without aerosols).", gt=0.0, le=320.0)
+    ozone: StrictFloat = F(300.0, "Ozone column of the physical model [Dobson units].",
+                           ge=0.0, le=1000.0)
+    altitude: StrictFloat = F(0.0, "Altitude of the scene's sea level above the planet's "
+                              "surface for the physical model [m] (the camera's height "
+                              "adds to it).", ge=0.0, le=50000.0)
+    ground_albedo: StrictFloat = F(0.08, "Albedo of the ground (the sea) under the physical "
+                                   "atmosphere [1] (its multiple scattering and the HDRI's "
+                                   "lower half).", ge=0.0, le=1.0)
+    aerial_perspective: StrictBool = F(True, "Aerial perspective: in-scattering and "
+                                       "extinction of the air between the eye and the sea or "
+                                       "objects.")
     intensity: StrictFloat = F(1.0, "Sky radiance multiplier [relative].", ge=0.0, le=1000.0)
-    fog_density: StrictFloat = F(
-        2.0e-5, "Aerial perspective extinction toward the horizon [1/m].", ge=0.0, le=1.0
+    fog_density: StrictFloat | None = F(
+        None, "Aerial perspective extinction toward the horizon of the preetham model "
+        "[1/m]; null is 2e-5. The physical model's haze comes from sky.aerosol.",
+        ge=0.0, le=1.0,
     )
+
+    @field_validator("fog_density")
+    @classmethod
+    def _fog_only_preetham(cls, value, info):
+        if value is not None and info.data.get("model") == SkyModelType.physical:
+            raise ValueError(
+                "only for sky.model: preetham; the physical sky's haze is set by "
+                "sky.aerosol (visibility [km]), and sky.aerial_perspective: false turns "
+                "it off")
+        return value
 
 
 # --------------------------------------------------------------------------- water

@@ -62,12 +62,13 @@ CASES = {
     "plain": {},
     "objects_and_shadows": {"scene": Scene(objects=[BALL, POST])},
     "foam": {"frame": "foam"},
-    "fog": {"sky": Sky(fog_density=0.01)},
+    "fog": {"sky": Sky(aerosol=2.0)},
+    "fog_preetham": {"sky": Sky(model="preetham", fog_density=0.01)},
     "shallow": {"ocean": Ocean(depth=2.0)},
     "under_water": {"camera": Camera(position=(0.0, -2.0, 0.0), look_at=(0.0, 4.0, -10.0))},
     "gaussian_4spp": {"render": {"samples": 4, "filter": "gaussian", "filter_width": 0.7},
                       "scene": Scene(objects=[BALL])},
-    "box_3spp_fog": {"render": {"samples": 3}, "sky": Sky(fog_density=0.005)},
+    "box_3spp_fog": {"render": {"samples": 3}, "sky": Sky(aerosol=3.0)},
 }
 
 
@@ -95,7 +96,7 @@ def test_light_passes_sum_to_the_beauty_and_the_beauty_is_unchanged(name):
 
 def test_each_light_pass_holds_its_own_light():
     cfg, frame = case("objects_and_shadows")
-    cfg = cfg.model_copy(update={"sky": Sky(fog_density=0.002)})
+    cfg = cfg.model_copy(update={"sky": Sky(aerosol=5.0)})
     pr, _img, p = _data(cfg, frame)
     status = pr.hits()[..., 3]
     oid = pr.object_hits()[..., 1]

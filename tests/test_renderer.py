@@ -46,9 +46,9 @@ def test_sky_above_the_horizon_and_sea_below():
     status = r.hits()[..., 3]
     assert np.all(status[:12] == march.HIT_NONE)  # sky
     assert np.all(status[-12:] == march.HIT_SURFACE)  # sea
-    # Sky pixels are the Preetham sky (through the renderer's table, to ~1 %).
+    # Sky pixels are the sky model's radiance (through the renderer's table, to ~2 %).
     dirs, _ = camera.ray_directions(cfg.camera, cfg.render)
-    expected = sky.preetham_sky_np(dirs[:10].reshape(-1, 3), r.sky).reshape(10, 48, 3)
+    expected = r.env.radiance_np(dirs[:10].reshape(-1, 3)).reshape(10, 48, 3)
     np.testing.assert_allclose(img[:10], expected, rtol=0.02, atol=1e-5)
     disp = r.display(img)
     assert disp.shape == img.shape and 0.0 <= disp.min() and disp.max() <= 1.0

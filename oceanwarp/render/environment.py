@@ -46,6 +46,27 @@ SKY_IRRADIANCE_SAMPLES = 32
 """Zenith x azimuth samples (squared) of the sky irradiance integral."""
 LATLONG_AZIMUTH0_DEG = -180.0
 """Azimuth of the left edge of a latlong image's column 0 [deg] (the -X direction)."""
+AERIAL_SHAPE = (64, 32, 16)
+"""Aerial-perspective table: (distance slices, elevations, azimuths from the sun)."""
+AERIAL_HALF_M = 5000.0
+"""Distance of the aerial-perspective table's middle slice [m] (t = half u / (1 - u))."""
+AERIAL_MAX_M = 1.2e6
+"""Distance of its last slice [m]: beyond the sea-level ray's exit from the atmosphere
+(sqrt(2 R H) = 1130 km), so the far sea's haze meets the sky at the horizon."""
+SKY_VIEW_SHAPE = (256, 128)
+"""(elevations, azimuths from the sun) of the sky-view table behind `latlong`."""
+
+
+@wp.struct
+class AerialPerspective:
+    """Aerial perspective as a table over (distance, elevation, azimuth from the sun)."""
+
+    inscatter: wp.array3d(dtype=wp.vec3)  # radiance the air adds [E0/sr]
+    transmittance: wp.array3d(dtype=wp.vec3)  # [1]
+    half: float  # distance of u = 1/2 [m]
+    u_max: float  # u of the last slice
+    sun_h: wp.vec3  # horizontal unit vector toward the sun's azimuth
+    enabled: int
 
 
 # ----------------------------------------------------------------------------- device
@@ -82,6 +103,110 @@ def sky_lookup(table: wp.array2d(dtype=wp.vec3), d: wp.vec3):
     top = wp.lerp(table[j0, i0], table[j0, i0 + 1], fx)
     bottom = wp.lerp(table[j0 + 1, i0], table[j0 + 1, i0 + 1], fx)
     return wp.lerp(top, bottom, fy)
+
+
+@wp.func
+def below_horizon(table: wp.array2d(dtype=wp.vec3), params: sky.SkyParams, d: wp.vec3):
+    """A ray that leaves the scene pointing down (d.y < 0): the sky's horizon colour at
+    its azimuth, darkened toward ``below_horizon_factor`` with depth (either model)."""
+    hl = wp.sqrt(d[0] * d[0] + d[2] * d[2])
+    h = wp.vec3(1.0, 0.0, 0.0)
+    if hl > 1.0e-6:
+        h = wp.vec3(d[0] / hl, 0.0, d[2] / hl)
+    f = params.below_horizon_factor
+    darken = f + (1.0 - f) * wp.exp(d[1] / wp.max(params.below_horizon_width, 1.0e-6))
+    return sky_lookup(table, h) * darken
+
+
+@wp.func
+def aerial_direction(ap: AerialPerspective, j: int, k: int, ne: int, na: int):
+    """World direction of the table's elevation j and azimuth-from-the-sun k nodes:
+    elevation sign(x) x^2 pi / 2 for x in [-1, 1] (dense near the horizon)."""
+    x = 2.0 * float(j) / float(ne - 1) - 1.0
+    el = wp.sign(x) * x * x * (0.5 * wp.pi)
+    az = wp.pi * float(k) / float(na - 1)
+    side = wp.vec3(-ap.sun_h[2], 0.0, ap.sun_h[0])
+    h = ap.sun_h * wp.cos(az) + side * wp.sin(az)
+    return wp.vec3(h[0] * wp.cos(el), wp.sin(el), h[2] * wp.cos(el))
+
+
+@wp.func
+def aerial_lookup(ap: AerialPerspective, d: wp.vec3, t: float):
+    """(in-scattered radiance, transmittance) of the air over distance t along d."""
+    slices = ap.inscatter.shape[0]
+    ne = ap.inscatter.shape[1]
+    na = ap.inscatter.shape[2]
+    el = wp.asin(wp.clamp(d[1], -1.0, 1.0)) / (0.5 * wp.pi)
+    x = wp.sign(el) * wp.sqrt(wp.abs(el))
+    fj = (0.5 * x + 0.5) * float(ne - 1)
+    hl = wp.sqrt(d[0] * d[0] + d[2] * d[2])
+    c = wp.float32(1.0)
+    if hl > 1.0e-6:
+        c = wp.clamp((d[0] * ap.sun_h[0] + d[2] * ap.sun_h[2]) / hl, -1.0, 1.0)
+    fk = wp.acos(c) / wp.pi * float(na - 1)
+    u = t / (t + ap.half)
+    fs = wp.clamp(u / ap.u_max, 0.0, 1.0) * float(slices - 1)
+    s0 = wp.min(int(fs), slices - 2)
+    j0 = wp.clamp(int(fj), 0, ne - 2)
+    k0 = wp.clamp(int(fk), 0, na - 2)
+    ws = fs - float(s0)
+    wj = wp.clamp(fj - float(j0), 0.0, 1.0)
+    wk = wp.clamp(fk - float(k0), 0.0, 1.0)
+    ins = wp.vec3(0.0)
+    tr = wp.vec3(0.0)
+    for a in range(2):
+        for b in range(2):
+            for e in range(2):
+                w = wp.where(a == 0, 1.0 - ws, ws) * wp.where(b == 0, 1.0 - wj, wj) * wp.where(
+                    e == 0, 1.0 - wk, wk)
+                ins = ins + ap.inscatter[s0 + a, j0 + b, k0 + e] * w
+                tr = tr + ap.transmittance[s0 + a, j0 + b, k0 + e] * w
+    return ins, tr
+
+
+@wp.func
+def aerial_apply(ap: AerialPerspective, color: wp.vec3, d: wp.vec3, t: float):
+    """``color`` seen through t metres of air along d: color T + in-scattering."""
+    if ap.enabled == 0:
+        return color
+    ins, tr = aerial_lookup(ap, d, t)
+    return wp.cw_mul(color, tr) + ins
+
+
+@wp.kernel
+def preetham_aerial_table(params: sky.SkyParams, table: wp.array2d(dtype=wp.vec3),
+                          ap: AerialPerspective, fog_density: float):
+    """The Preetham model's aerial perspective: grey extinction exp(-fog t) toward the
+    sky's horizon colour in the view direction (the pre-#15 fog)."""
+    j, k = wp.tid()
+    slices = ap.inscatter.shape[0]
+    d = aerial_direction(ap, j, k, ap.inscatter.shape[1], ap.inscatter.shape[2])
+    haze = sky_lookup(table, wp.vec3(d[0], wp.max(d[1], 0.0), d[2]))
+    for s in range(slices):
+        u = ap.u_max * float(s) / float(slices - 1)
+        t = ap.half * u / (1.0 - u)
+        tr = wp.exp(-fog_density * t)
+        ap.inscatter[s, j, k] = haze * (1.0 - tr)
+        ap.transmittance[s, j, k] = wp.vec3(tr)
+
+
+@wp.kernel
+def _aerial_lookup_kernel(ap: AerialPerspective, dirs: wp.array(dtype=wp.vec3),
+                          dist: wp.array(dtype=float), ins: wp.array(dtype=wp.vec3),
+                          trs: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    a, b = aerial_lookup(ap, dirs[i], dist[i])
+    ins[i] = a
+    trs[i] = b
+
+
+@wp.kernel
+def hemi_octahedral_directions(size: int, out: wp.array2d(dtype=wp.vec3)):
+    """The table's texel directions (for filling it from the host)."""
+    j, i = wp.tid()
+    u = 2.0 * float(i) / float(size - 1) - 1.0
+    v = 2.0 * float(j) / float(size - 1) - 1.0
+    out[j, i] = sky_table_direction(u, v)
 
 
 @wp.kernel
@@ -147,35 +272,61 @@ def latlong_directions(width: int, height: int) -> np.ndarray:
     return np.stack([s * np.cos(ph), np.cos(th), s * np.sin(ph)], axis=-1)
 
 
+def _empty_aerial(device) -> AerialPerspective:
+    ap = AerialPerspective()
+    ap.inscatter = wp.zeros((2, 2, 2), dtype=wp.vec3, device=device)
+    ap.transmittance = wp.ones((2, 2, 2), dtype=wp.vec3, device=device)
+    ap.half = AERIAL_HALF_M
+    ap.u_max = AERIAL_MAX_M / (AERIAL_MAX_M + AERIAL_HALF_M)
+    ap.sun_h = wp.vec3(1.0, 0.0, 0.0)
+    ap.enabled = 0
+    return ap
+
+
+def _aerial_frame(ap: AerialPerspective, sun_dir: np.ndarray) -> None:
+    h = np.array([sun_dir[0], 0.0, sun_dir[2]])
+    n = np.linalg.norm(h)
+    ap.sun_h = wp.vec3(*(h / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])))
+
+
 class Environment:
     """The sky and the sun of one configuration (module docstring)."""
 
     model: str
     params: sky.SkyParams
     table: wp.array
+    aerial: AerialPerspective
     sun_dir: np.ndarray
     sun_irradiance: np.ndarray
     sun_angular_radius: float
     sky_irradiance: np.ndarray
 
     def __init__(self, model: str, params: sky.SkyParams, table: wp.array, device,
-                 radiance_fn=None):
+                 radiance_fn=None, aerial: AerialPerspective | None = None):
         self.model = model
         self.params = params
         self.table = table
-        self.device = device
+        self.device = wp.get_device(device)
         self._radiance_fn = radiance_fn
+        self.aerial = aerial if aerial is not None else _empty_aerial(self.device)
         self.sun_dir = np.array([params.sun_dir[0], params.sun_dir[1], params.sun_dir[2]],
                                 dtype=np.float64)
         self.sun_irradiance = np.array([params.sun_color[0], params.sun_color[1],
                                         params.sun_color[2]], dtype=np.float64)
         self.sun_angular_radius = float(params.sun_angular_radius)
         self.sky_irradiance = hemisphere_irradiance(self.radiance_np)
+        self.timings: dict[str, float] = {}
 
     @classmethod
     def from_config(cls, cfg: Config, device="cpu") -> Environment:
         """The environment of ``cfg.sun`` and ``cfg.sky`` on ``device``."""
         device = wp.get_device(device)
+        if str(cfg.sky.model) == "preetham":
+            return cls._preetham(cfg, device)
+        return cls._physical(cfg, device)
+
+    @classmethod
+    def _preetham(cls, cfg: Config, device) -> Environment:
         params = sky.SkyModel.from_params(
             cfg.sky.turbidity, cfg.sun.elevation, cfg.sun.azimuth,
             sun_angular_radius_deg=0.5 * cfg.sun.angular_diameter,
@@ -183,7 +334,82 @@ class Environment:
             sky_intensity=cfg.sky.intensity,
         )
         table = preetham_sky_table_launch(params, SKY_TABLE, device=device)
-        return cls("preetham", params, table, device)
+        aerial = None
+        if cfg.sky.aerial_perspective:
+            from oceanwarp.schema import PREETHAM_FOG_DENSITY
+
+            fog = cfg.sky.fog_density
+            fog = PREETHAM_FOG_DENSITY if fog is None else float(fog)
+            aerial = _empty_aerial(device)
+            aerial.inscatter = wp.empty(AERIAL_SHAPE, dtype=wp.vec3, device=device)
+            aerial.transmittance = wp.empty(AERIAL_SHAPE, dtype=wp.vec3, device=device)
+            aerial.enabled = 1
+            _aerial_frame(aerial, sky.sun_direction(cfg.sun.elevation, cfg.sun.azimuth))
+            wp.launch(preetham_aerial_table, dim=AERIAL_SHAPE[1:],
+                      inputs=[params, table, aerial, fog], device=device)
+        return cls("preetham", params, table, device, aerial=aerial)
+
+    @classmethod
+    def _physical(cls, cfg: Config, device) -> Environment:
+        import time
+
+        from oceanwarp.render import atmosphere
+
+        clock = time.perf_counter()
+        timings = {}
+        radius = math.radians(0.5 * cfg.sun.angular_diameter)
+        atm = atmosphere.Atmosphere(cfg.sky.aerosol, cfg.sky.ozone, cfg.sky.ground_albedo,
+                                    radius, device=device)
+        wp.synchronize_device(device)
+        timings["transmittance_and_multiple_scattering_s"] = time.perf_counter() - clock
+        altitude = float(cfg.sky.altitude) + max(float(cfg.camera.position[1]), 0.0)
+        sun_dir = sky.sun_direction(cfg.sun.elevation, cfg.sun.azimuth)
+        gain = float(cfg.sky.intensity)
+
+        # The sun: its irradiance through the same transmittance (with the fraction of
+        # the disk above the horizon), and the whole disk's for drawing it.
+        irradiance = atm.sun_irradiance_rgb(sun_dir, altitude) * float(cfg.sun.intensity)
+        dip = math.acos(atmosphere.BOTTOM_RADIUS_M / (atmosphere.BOTTOM_RADIUS_M + altitude))
+        above = (math.radians(cfg.sun.elevation) + dip) / radius
+        visible = min(max(0.5 + 0.5 * above, 0.0), 1.0)
+        params = sky.SkyModel.from_params(
+            2.5, cfg.sun.elevation, cfg.sun.azimuth, sun_angular_radius_deg=math.degrees(radius),
+            sun_intensity=cfg.sun.intensity, sky_intensity=0.0)
+        params.sun_color = wp.vec3(*irradiance)
+        disk = irradiance / visible if visible > 0.0 else np.zeros(3)
+        params.sun_disk_color = wp.vec3(*disk)
+
+        clock = time.perf_counter()
+        dirs = wp.empty((SKY_TABLE, SKY_TABLE), dtype=wp.vec3, device=device)
+        wp.launch(hemi_octahedral_directions, dim=dirs.shape, inputs=[SKY_TABLE, dirs],
+                  device=device)
+        rgb = atm.sky_rgb(dirs.numpy().reshape(-1, 3), sun_dir, altitude) * gain
+        table = wp.array(rgb.reshape(SKY_TABLE, SKY_TABLE, 3).astype(np.float32),
+                         dtype=wp.vec3, device=device)
+        timings["sky_table_s"] = time.perf_counter() - clock
+
+        aerial = None
+        if cfg.sky.aerial_perspective:
+            clock = time.perf_counter()
+            aerial = _empty_aerial(device)
+            _aerial_frame(aerial, sun_dir)
+            ins, trs = atm.aerial_perspective(altitude, math.radians(cfg.sun.elevation),
+                                              *AERIAL_SHAPE, AERIAL_HALF_M, AERIAL_MAX_M)
+            aerial.inscatter = wp.array((ins * gain).astype(np.float32), dtype=wp.vec3,
+                                        device=device)
+            aerial.transmittance = wp.array(trs.astype(np.float32), dtype=wp.vec3,
+                                            device=device)
+            aerial.enabled = 1
+            timings["aerial_perspective_s"] = time.perf_counter() - clock
+
+        def radiance(d):
+            return atm.sky_rgb(d, sun_dir, altitude) * gain
+
+        env = cls("physical", params, table, device, radiance_fn=radiance, aerial=aerial)
+        env.atmosphere = atm
+        env.altitude = altitude
+        env.timings = timings
+        return env
 
     # -- host queries ----------------------------------------------------------------
 
@@ -201,10 +427,59 @@ class Environment:
         if width < 1 or height < 1:
             raise ValueError(f"latlong size must be positive, got {width}x{height}")
         dirs = latlong_directions(width, height)
-        image = self.radiance_np(dirs.reshape(-1, 3)).reshape(height, width, 3)
+        if self._radiance_fn is not None:
+            image = self._sky_view(dirs)  # a table, then bilinear: any size costs the same
+        else:
+            image = self.radiance_np(dirs.reshape(-1, 3)).reshape(height, width, 3)
         if include_sun and self.sun_dir[1] > -math.sin(self.sun_angular_radius):
             image = image + self._sun_pixels(dirs, width, height)
         return image.astype(np.float32)
+
+    def _sky_view(self, dirs: np.ndarray) -> np.ndarray:
+        """`radiance_np` through a table over (elevation, azimuth from the sun) -- the sky
+        is symmetric about the sun's vertical -- with elevations sign(x) x^2 90 deg, x
+        uniform in [-1, 1] (dense at the horizon), read bilinearly."""
+        ne, na = SKY_VIEW_SHAPE
+        if not hasattr(self, "_sky_view_table"):
+            x = np.linspace(-1.0, 1.0, ne)
+            el = np.sign(x) * x * x * (0.5 * math.pi)
+            az = np.linspace(0.0, math.pi, na)
+            sun_az = math.atan2(self.sun_dir[2], self.sun_dir[0])
+            e, a = np.meshgrid(el, az + sun_az, indexing="ij")
+            grid = np.stack([np.cos(e) * np.cos(a), np.sin(e), np.cos(e) * np.sin(a)], -1)
+            self._sky_view_table = self.radiance_np(grid.reshape(-1, 3)).reshape(ne, na, 3)
+        table = self._sky_view_table
+        el = np.arcsin(np.clip(dirs[..., 1], -1.0, 1.0)) / (0.5 * math.pi)
+        fj = (0.5 * np.sign(el) * np.sqrt(np.abs(el)) + 0.5) * (ne - 1)
+        hl = np.maximum(np.hypot(dirs[..., 0], dirs[..., 2]), 1e-12)
+        h = np.array([self.sun_dir[0], 0.0, self.sun_dir[2]])
+        h = h / max(np.linalg.norm(h), 1e-12) if np.linalg.norm(h) > 1e-9 else np.array(
+            [1.0, 0.0, 0.0])
+        c = np.clip((dirs[..., 0] * h[0] + dirs[..., 2] * h[2]) / hl, -1.0, 1.0)
+        fk = np.arccos(c) / math.pi * (na - 1)
+        j0 = np.clip(fj.astype(np.int64), 0, ne - 2)
+        k0 = np.clip(fk.astype(np.int64), 0, na - 2)
+        wj = np.clip(fj - j0, 0.0, 1.0)[..., None]
+        wk = np.clip(fk - k0, 0.0, 1.0)[..., None]
+        top = table[j0, k0] * (1.0 - wk) + table[j0, k0 + 1] * wk
+        bottom = table[j0 + 1, k0] * (1.0 - wk) + table[j0 + 1, k0 + 1] * wk
+        return top * (1.0 - wj) + bottom * wj
+
+    def aerial_np(self, dirs, distances) -> tuple[np.ndarray, np.ndarray]:
+        """(in-scattered radiance, transmittance), each (N, 3), of the aerial-perspective
+        table toward unit ``dirs`` (N, 3) over ``distances`` (N,) [m]."""
+        d = np.ascontiguousarray(np.asarray(dirs, dtype=np.float32).reshape(-1, 3))
+        t = np.ascontiguousarray(np.broadcast_to(np.asarray(distances, np.float32),
+                                                 d.shape[:1]))
+        n = d.shape[0]
+        ins = wp.empty(n, dtype=wp.vec3, device=self.device)
+        trs = wp.empty(n, dtype=wp.vec3, device=self.device)
+        if n:
+            wp.launch(_aerial_lookup_kernel, dim=n,
+                      inputs=[self.aerial, wp.array(d, dtype=wp.vec3, device=self.device),
+                              wp.array(t, dtype=float, device=self.device), ins, trs],
+                      device=self.device)
+        return ins.numpy().astype(np.float64), trs.numpy().astype(np.float64)
 
     def _sun_pixels(self, dirs: np.ndarray, width: int, height: int) -> np.ndarray:
         """The sun disk's radiance per latlong pixel, conserving its irradiance."""

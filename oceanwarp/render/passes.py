@@ -11,7 +11,7 @@ Light passes (scene-linear RGB, half float, accumulated over the samples with th
 beauty's filter weights and divided by the same weight sum), so that per pixel
 sky + reflection + specular + transmission + foam + objects + fog = beauty:
 
-- ``sky``: what rays that leave the scene see (the Preetham sky and the sun disk).
+- ``sky``: what rays that leave the scene see (the sky model and the sun disk).
 - ``reflection``: the sky reflected by the water (F x sky in the mirror direction);
   seen from below, the deep colour reflected by the underside.
 - ``specular``: the sun's specular lobe on the water.
@@ -20,7 +20,8 @@ sky + reflection + specular + transmission + foam + objects + fog = beauty:
   the sky through Snell's window.
 - ``foam``: the foam layer (coverage x its diffuse look).
 - ``objects``: the scene objects.
-- ``fog``: aerial perspective, the haze that extinction replaces the rest with; under
+- ``fog``: aerial perspective, the air's in-scattered light (every other term is
+  multiplied by the air's transmittance, `environment.aerial_lookup`); under
   water, the deep colour the water column adds (and the water seen when nothing is hit).
 
 Every term except ``fog`` is multiplied by the extinction of its path, as the beauty is.
@@ -57,7 +58,6 @@ from oceanwarp.render import brdf, camera, march, scene, sky
 from oceanwarp.render.renderer import (
     CPU_FLAGS,
     FOAM_MIN,
-    FOG_MIN,
     GRAZING_MIN,
     Renderer,
     ShadeParams,
@@ -69,6 +69,7 @@ from oceanwarp.render.renderer import (
     _sky_up,
     _transmittance,
     _variance_above,
+    aerial_lookup,
     horizon_far_sea,
     shade_object,
     sky_lookup,
@@ -383,16 +384,14 @@ def pass_kernel(
     tv = wp.where(split != 0, t_split, t)
     if solid:
         if sh.side > 0.0:
-            tau = sh.fog_density * tv
-            if tau >= FOG_MIN:  # as renderer._fog
-                tr = wp.exp(-tau)
-                haze = sky_lookup(sky_table, wp.vec3(dv[0], wp.max(dv[1], 0.0), dv[2]))
-                c_spec = c_spec * tr
-                c_refl = c_refl * tr
-                c_trans = c_trans * tr
-                c_foam = c_foam * tr
-                c_obj = c_obj * tr
-                c_fog = haze * (1.0 - tr)
+            if sh.aerial.enabled != 0:  # as renderer._fog (environment.aerial_apply)
+                haze, tr = aerial_lookup(sh.aerial, dv, tv)
+                c_spec = wp.cw_mul(c_spec, tr)
+                c_refl = wp.cw_mul(c_refl, tr)
+                c_trans = wp.cw_mul(c_trans, tr)
+                c_foam = wp.cw_mul(c_foam, tr)
+                c_obj = wp.cw_mul(c_obj, tr)
+                c_fog = haze
         else:
             trv = _transmittance(sh.absorption, t)
             c_spec = wp.cw_mul(c_spec, trv)

@@ -47,8 +47,9 @@ the sun, n the shading normal):
   under the sun and the sky), mixed over the water by coverage.
 - Shadows: with ``water.shadows``, a shadow ray toward the sun against the scene objects
   (penumbra of the sun disk).
-- Aerial perspective: exp(-``sky.fog_density`` t) toward the horizon colour of the sky
-  in the view direction.
+- Aerial perspective: the in-scattering and transmittance of the air from the eye to the
+  hit, from the sky model's table over (distance, elevation, azimuth from the sun)
+  (`environment.AerialPerspective`; ``sky.aerial_perspective``).
 
 Sky pixels show the Preetham sky and the sun disk. A sample whose footprint
 (`camera.sample_footprint`) straddles the horizon of the flat sea (d.y = 0) mixes the
@@ -95,7 +96,11 @@ from oceanwarp.render.bounds import surface_bounds
 from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, tests)
     SKY_IRRADIANCE_SAMPLES,
     SKY_TABLE,
+    AerialPerspective,
     Environment,
+    aerial_apply,
+    aerial_lookup,
+    below_horizon,
     sky_lookup,
     sky_table_direction,
 )
@@ -162,8 +167,8 @@ class ShadeParams:
     foam_color: wp.vec3
     foam_roughness: float
     shadows: int
-    fog_density: float
-    """[1/m]"""
+    aerial: AerialPerspective
+    """The air between the eye and what it sees (`environment.aerial_apply`)."""
     depth: float
     """Water depth [m]; < 0 for infinitely deep."""
     normal_filter: float
@@ -198,7 +203,7 @@ def sky_view(table: wp.array2d(dtype=wp.vec3), sp_sky: sky.SkyParams, cos_sun: f
              d: wp.vec3):
     """What a primary ray that leaves the scene sees: the sky and the sun disk."""
     if d[1] < 0.0:
-        return sky.sky_radiance(d, sp_sky)
+        return below_horizon(table, sp_sky, d)
     color = sky_lookup(table, d)
     if wp.dot(d, sp_sky.sun_dir) > cos_sun:
         color = color + sky.sun_radiance(d, sp_sky.sun_dir, sp_sky.sun_angular_radius,
@@ -290,13 +295,9 @@ def _face(n: wp.vec3, v: wp.vec3):
 @wp.func
 def _fog(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), color: wp.vec3, d: wp.vec3,
          t: float):
-    """Aerial perspective toward the sky's horizon colour in the view direction."""
-    tau = sh.fog_density * t
-    if tau < FOG_MIN:  # also fog_density = 0
-        return color
-    tr = wp.exp(-tau)
-    haze = sky_lookup(sky_table, wp.vec3(d[0], wp.max(d[1], 0.0), d[2]))
-    return color * tr + haze * (1.0 - tr)
+    """Aerial perspective: ``color`` seen through t metres of air along d, from the sky
+    model's table (`environment.aerial_apply`)."""
+    return aerial_apply(sh.aerial, color, d, t)
 
 
 @wp.func
@@ -684,7 +685,7 @@ class Renderer:
         sh.foam_color = wp.vec3(*w.foam_color)
         sh.foam_roughness = float(w.foam_roughness)
         sh.shadows = int(bool(w.shadows))
-        sh.fog_density = float(cfg.sky.fog_density)
+        sh.aerial = self.env.aerial
         depth = cfg.ocean.depth
         sh.depth = float(depth) if math.isfinite(depth) else -1.0
         sh.normal_filter = float(cfg.render.normal_filter)
