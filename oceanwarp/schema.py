@@ -330,11 +330,22 @@ class Water(Strict):
         "a_p(440), spectral slope 0.014 /nm (Morel and Maritorena 2001) [1].",
         ge=0.0, le=10.0,
     )
-    scatter_color: RGB = F((0.02, 0.09, 0.08), "Subsurface scattering colour Css [1].")
-    sss_crest: StrictFloat = F(2.0, "Crest back-scatter strength k1 [1].", ge=0.0, le=100.0)
-    sss_view: StrictFloat = F(0.5, "View-facing scatter strength k2 [1].", ge=0.0, le=100.0)
-    sss_ambient: StrictFloat = F(0.15, "Sun-facing ambient scatter strength k3 [1].", ge=0.0,
-                           le=100.0)
+    scatter_color: RGB = F(
+        (0.02, 0.09, 0.08), "Colour Css of the artistic Atlas scattering terms (water.sss_*), "
+        "added on top of the physical body of water.chlorophyll [1]."
+    )
+    sss_crest: StrictFloat = F(
+        0.0, "Artistic crest back-scatter strength k1 (Atlas 2019), on top of the physical "
+        "body; 0 (off) by default [1].", ge=0.0, le=100.0,
+    )
+    sss_view: StrictFloat = F(
+        0.0, "Artistic view-facing scatter strength k2 (Atlas 2019), on top of the physical "
+        "body; 0 (off) by default [1].", ge=0.0, le=100.0,
+    )
+    sss_ambient: StrictFloat = F(
+        0.0, "Artistic sun-facing ambient scatter strength k3 (Atlas 2019), on top of the "
+        "physical body; 0 (off) by default [1].", ge=0.0, le=100.0,
+    )
     sss_crest_power: StrictInt = F(
         4, "Exponent of the toward-sun term max(0, l.-v) in the crest scattering [1].",
         ge=0, le=16,

@@ -251,7 +251,8 @@ def test_higher_scattering_exponents_narrow_the_glow(key, low, high):
 
     def look(power):
         cfg = config(w=48, h=32, camera=cam, sun=Sun(elevation=8.0, azimuth=-90.0),
-                     water=Water(sss_crest=20.0, sss_height_scale=2.0, **{key: power}))
+                     water=Water(sss_crest=20.0, sss_view=0.5, sss_height_scale=2.0,
+                                 **{key: power}))
         r, img = render(cfg)
         return img[r.hits()[..., 3] == march.HIT_SURFACE]
 

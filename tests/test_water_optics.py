@@ -95,3 +95,130 @@ def test_absorption_override_is_kept():
 def test_bad_chlorophyll_is_refused():
     with pytest.raises(ValueError, match="chlorophyll"):
         optics.water_medium(SimpleNamespace(chlorophyll=-1.0, absorption=None))
+
+
+# ----------------------------------------------------------------------------- the body
+
+OC4V6 = (0.3272, -2.9940, 2.7218, -1.2259, -0.5683)
+"""NASA OC4 (version 6) band-ratio chlorophyll algorithm, O'Reilly et al. (1998, 2000):
+log10 Chl = sum a_i x^i, x = log10(max(Rrs443, Rrs490, Rrs510) / Rrs555), fitted to
+in-situ Rrs and Chl of the NOMAD/SeaBASS data (its scatter is about a factor 1.5-2)."""
+
+
+def _oc4(rrs, wl):
+    at = dict(zip(wl, rrs, strict=True))
+    x = math.log10(max(at[443.0], at[490.0], at[510.0]) / at[555.0])
+    return 10.0 ** sum(a * x**i for i, a in enumerate(OC4V6))
+
+
+@pytest.mark.parametrize("chl", [0.03, 0.1, 0.3, 1.0, 3.0])
+def test_reflectance_spectrum_gives_back_its_chlorophyll_through_oc4(chl):
+    # The satellite algorithm, fitted to measured spectra, reads our spectrum's chlorophyll
+    # within a factor of 2 (measured: 0.6-0.75 of the true value over 0.03-3 mg/m^3).
+    rrs = optics.water_rrs_spectral(WL, chl, above=True)
+    assert 0.5 * chl < _oc4(rrs, WL) < 2.0 * chl
+
+
+def test_clear_water_peaks_in_the_blue_and_chlorophyll_moves_it_to_green():
+    wl = np.arange(400.0, 701.0, 1.0)  # Bricaud's range
+    peak = {c: wl[optics.water_rrs_spectral(wl, c, above=True).argmax()]
+            for c in (0.0, 0.03, 0.1, 1.0, 5.0, 10.0)}
+    assert 400.0 <= peak[0.0] <= 440.0 and 400.0 <= peak[0.03] <= 440.0
+    assert 400.0 <= peak[0.1] <= 440.0
+    assert peak[5.0] > 500.0 and peak[10.0] > 540.0  # chlorophyll-rich water is green
+    # Clear water: Rrs(443) of the order seen over the oligotrophic gyres by ocean-colour
+    # sensors (a band of 0.006-0.012 /sr for Chl 0.03-0.1, not a cited table: a sanity
+    # band on the magnitude); 555 nm stays low.
+    for c in (0.03, 0.1):
+        rrs = optics.water_rrs_spectral(np.array([443.0, 555.0]), c, above=True)
+        assert 0.006 < rrs[0] < 0.012 and rrs[1] < 0.002
+    # More chlorophyll: darker in the blue, brighter in the green.
+    r = [optics.water_rrs_spectral(np.array([443.0, 555.0]), c) for c in (0.03, 0.3, 3.0)]
+    assert r[0][0] > r[1][0] > r[2][0] and r[0][1] < r[1][1] < r[2][1]
+
+
+def test_body_colour_is_blue_for_clear_water_and_greener_with_chlorophyll():
+    clear = optics.water_body_rrs_rgb(Water(chlorophyll=0.05))
+    rich = optics.water_body_rrs_rgb(Water(chlorophyll=5.0))
+    assert clear[2] > clear[1] > clear[0] >= 0.0
+    assert clear[2] > 5.0 * clear[1]
+    assert rich[1] / rich[2] > 5.0 * clear[1] / clear[2]
+    assert rich[1] > rich[2]  # green
+
+
+def test_body_reflectance_never_exceeds_what_enters():
+    # The brightest possible body, no absorption at all (u = 1): pi L_u / E_d(0-) = the
+    # irradiance reflectance, with the returning light of Lee et al. 2002, stays below 1.
+    rrs = optics.GORDON_1988_L1 + optics.GORDON_1988_L2
+    assert math.pi * rrs / (1.0 - optics.LEE_2002_INTERNAL_REFLECTION * rrs) < 1.0
+    for chl in (0.0, 0.05, 1.0, 10.0, 100.0):
+        assert math.pi * optics.water_body_rrs_rgb(Water(chlorophyll=chl)).max() < 0.15
+
+
+# ----------------------------------------------------------------------------- rendered
+
+def _flat_transmission(**water_and_ocean):
+    """The transmission pass of a flat sea seen 45 degrees down from 4 m, and its
+    renderer (aerial perspective over 6 m is below the renderer's threshold)."""
+    from oceanwarp.ocean import sampling
+    from oceanwarp.render.passes import PassRenderer
+    from oceanwarp.schema import Camera, Config, Ocean, Render
+
+    frame = sampling.analytic_frame([(1e-6, 3, 1, 0.0)], patch_size=48.0, n=64,
+                                    choppiness=0.0, foam_threshold=None)
+    cfg = Config(camera=Camera(position=(0.0, 4.0, 0.0), look_at=(0.0, 0.0, -4.0), fov=10.0),
+                 render=Render(width=8, height=8, passes=["transmission"]),
+                 ocean=Ocean(depth=water_and_ocean.pop("depth", math.inf)),
+                 water=Water(**water_and_ocean))
+    pr = PassRenderer(cfg, threads=1)
+    pr.render(frame, 0.0)
+    return pr, pr.passes()["transmission"].reshape(-1, 3).astype(np.float64)
+
+
+def _irradiance(pr):
+    mu_sun = float(pr.sky.sun_dir[1])
+    sun = np.array(pr.sky.sun_color, dtype=np.float64)
+    return sun, mu_sun, np.asarray(pr.sky_irradiance, dtype=np.float64)
+
+
+def test_rendered_body_is_the_deep_reflectance_and_below_one_minus_fresnel():
+    from oceanwarp.render import brdf
+
+    pr, body = _flat_transmission(chlorophyll=0.05)
+    sun, mu, sky = _irradiance(pr)
+    e_above = sun * mu + sky  # E_d(0+) on the horizontal
+    f_view = brdf.fresnel_dielectric_np(np.array([math.sqrt(0.5)]), np.array([1.333]))[0]
+    reflectance = math.pi * body / e_above
+    assert np.all(reflectance <= 1.0 - f_view)
+    # ... and it is the clear body's colour: blue, and rrs E_d(0-) (1 - F) / n^2 within 2 %
+    # (F at 45 degrees spans the pixels' 10 degree view).
+    rrs = optics.water_body_rrs_rgb(Water(chlorophyll=0.05))
+    f_sun = brdf.fresnel_dielectric_np(np.array([mu]), np.array([1.333]))[0]
+    from oceanwarp.render.renderer import _fresnel_albedo
+
+    e_below = sun * mu * (1.0 - f_sun) + sky * (1.0 - _fresnel_albedo(1.333))
+    expected = rrs * e_below * (1.0 - f_view) / 1.333**2
+    np.testing.assert_allclose(body.mean(axis=0), expected, rtol=0.02)
+    assert np.all(body[:, 2] > body[:, 1]) and np.all(body[:, 1] > body[:, 0])
+
+
+def test_seabed_blend_limits():
+    deep_pr, deep = _flat_transmission(chlorophyll=0.05)
+    _, far = _flat_transmission(chlorophyll=0.05, depth=5000.0)
+    np.testing.assert_allclose(far, deep, rtol=1e-5, atol=1e-9)  # depth -> inf: the body
+    albedo = (0.35, 0.32, 0.25)
+    _, bed = _flat_transmission(chlorophyll=0.05, depth=1e-4, seabed_albedo=albedo)
+    _, bed2 = _flat_transmission(chlorophyll=0.05, depth=1e-4,
+                                 seabed_albedo=tuple(0.5 * a for a in albedo))
+    # depth -> 0: the Lambertian bed alone, linear in its albedo (no body left) ...
+    np.testing.assert_allclose(bed2, 0.5 * bed, rtol=1e-4)
+    # ... lit by what enters the water: albedo E_d(0-) / pi, through 1 - F of the view.
+    sun, mu, sky = _irradiance(deep_pr)
+    from oceanwarp.render import brdf
+    from oceanwarp.render.renderer import _fresnel_albedo
+
+    f_sun = brdf.fresnel_dielectric_np(np.array([mu]), np.array([1.333]))[0]
+    f_view = brdf.fresnel_dielectric_np(np.array([math.sqrt(0.5)]), np.array([1.333]))[0]
+    e_below = sun * mu * (1.0 - f_sun) + sky * (1.0 - _fresnel_albedo(1.333))
+    np.testing.assert_allclose(bed.mean(axis=0), np.array(albedo) * e_below / math.pi
+                               * (1.0 - f_view), rtol=0.02)

@@ -503,3 +503,66 @@ def water_medium(water_cfg) -> WaterMedium:
     key = None if override is None else tuple(float(x) for x in override)
     return _water_medium(_chlorophyll(getattr(water_cfg, "chlorophyll", 0.0)),
                          float(getattr(water_cfg, "cdom_ratio", 0.2)), key)
+
+
+# ----------------------------------------------------------------------------- water body
+
+# Below-surface remote-sensing reflectance of an optically deep body, Gordon, H. R. et al.
+# (1988), "A semianalytic radiance model of ocean color", J. Geophys. Res. 93(D9),
+# 10909-10924, eq. 2 with their Monte Carlo fit: rrs = L_u(0-) / E_d(0-) = l1 u + l2 u^2,
+# u = b_b / (a + b_b), l1 = 0.0949, l2 = 0.0794 [1/sr].
+GORDON_1988_L1 = 0.0949
+"""Linear coefficient l1 of rrs(u) [1/sr] (Gordon et al. 1988)."""
+GORDON_1988_L2 = 0.0794
+"""Quadratic coefficient l2 of rrs(u) [1/sr] (Gordon et al. 1988)."""
+# Above the surface: Lee, Z., Carder, K. L. and Arnone, R. A. (2002), "Deriving inherent
+# optical properties from water color: a multiband quasi-analytical algorithm for optically
+# deep waters", Applied Optics 41(27), 5755-5772, eq. 4: Rrs = 0.52 rrs / (1 - 1.7 rrs),
+# 0.52 ~ the two interface transmittances over n^2 at near-nadir view, 1.7 rrs the upwelling
+# light the surface reflects back down and that returns (internal reflection).
+LEE_2002_INTERNAL_REFLECTION = 1.7
+"""The 1.7 of Rrs = 0.52 rrs / (1 - 1.7 rrs) [sr] (Lee et al. 2002)."""
+LEE_2002_TRANSMISSION = 0.52
+"""The 0.52 of Rrs = 0.52 rrs / (1 - 1.7 rrs) [1] (Lee et al. 2002)."""
+
+
+def water_rrs_spectral(wavelengths_nm, chlorophyll: float, cdom_ratio: float = 0.2,
+                       above: bool = False) -> np.ndarray:
+    """Remote-sensing reflectance of optically deep Case 1 water [1/sr].
+
+    ``above=False``: rrs = L_u(0-) / E_d(0-) just below the surface (Gordon et al. 1988);
+    ``above=True``: Rrs = L_w / E_d(0+) above it (Lee et al. 2002's conversion), the
+    quantity ocean-colour sensors and the bio-optical models' tables report.
+    """
+    a, _b, bb = water_iops_spectral(wavelengths_nm, chlorophyll, cdom_ratio)
+    u = bb / (a + bb)
+    rrs = GORDON_1988_L1 * u + GORDON_1988_L2 * u * u
+    if above:
+        return LEE_2002_TRANSMISSION * rrs / (1.0 - LEE_2002_INTERNAL_REFLECTION * rrs)
+    return rrs
+
+
+@functools.lru_cache(maxsize=16)
+def _body_rrs_rgb(chl: float, cdom_ratio: float) -> np.ndarray:
+    grid = np.arange(SPECTRAL_RANGE_NM[0], SPECTRAL_RANGE_NM[1] + 0.5, SPECTRAL_STEP_NM)
+    rrs = water_rrs_spectral(grid, chl, cdom_ratio)
+    # The light that the surface reflects back down and that returns (Lee et al. 2002),
+    # kept below the surface: L_u(0-) = rrs E_d(0-) / (1 - 1.7 rrs).
+    lu = rrs / (1.0 - LEE_2002_INTERNAL_REFLECTION * rrs)
+    rgb = xyz_to_linear_srgb(spectra_to_xyz(grid, lu, illuminant="D65"))
+    # Deep water's colour lies outside the sRGB gamut (red goes negative): clip at 0.
+    return np.clip(rgb, 0.0, None)
+
+
+def water_body_rrs_rgb(water_cfg) -> np.ndarray:
+    """Linear-sRGB L_u(0-) / E_d(0-) [1/sr] of the optically deep body under daylight.
+
+    The spectrum rrs(lambda) / (1 - 1.7 rrs(lambda)) (`water_rrs_spectral`, Gordon et al.
+    1988 and Lee et al. 2002) is a reflectance: integrated under D65 against the CIE 1931
+    observer and turned into linear sRGB with colour-science (a white of 1 sr^-1 gives
+    (1, 1, 1)). The renderer multiplies it by the irradiance that enters the water. The
+    ``water.absorption`` override does not change it (it is a per-channel Beer-Lambert
+    coefficient, not a spectrum).
+    """
+    chl = _chlorophyll(getattr(water_cfg, "chlorophyll", 0.0))
+    return _body_rrs_rgb(chl, float(getattr(water_cfg, "cdom_ratio", 0.2))).copy()

@@ -61,7 +61,8 @@ from oceanwarp.render.renderer import (
     GRAZING_MIN,
     Renderer,
     ShadeParams,
-    _deep_color,
+    _body,
+    _deep_color_below,
     _face,
     _filtered_surface,
     _ipow,
@@ -205,15 +206,16 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     back = 0.5 - 0.5 * nl
     crest = _ipow(toward_sun, sh.crest_power) * _ipow(back, sh.back_power)
     lobe = sh.k_crest * height * crest + sh.k_view * _ipow(nv, sh.view_power)
-    body = wp.cw_mul(sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
-                     + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
+    body = _body(sh, e, l[1]) + wp.cw_mul(
+        sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
+        + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
     if sh.depth > 0.0:
         wt, ok = brdf.refract(v, n, sh.ior)
         if ok and wt[1] < 0.0:
             depth = wp.max(p[1] + sh.depth, 0.0)
             path = depth / wp.max(-wt[1], 1.0e-3)
             bed = _seabed(sh, depth)
-            tr = _transmittance(sh.absorption, path)
+            tr = _transmittance(sh.attenuation, path)
             body = wp.cw_mul(body, wp.vec3(1.0) - tr) + wp.cw_mul(bed, tr)
 
     refl = env * fresnel
@@ -243,7 +245,7 @@ def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
     n = -sample_normal(s)
     n = _face(n, v)
-    deep = _deep_color(sh, sh.sun_dir[1])
+    deep = _deep_color_below(sh)
     fresnel = brdf.fresnel_dielectric(-wp.dot(n, v), sh.ior)
     refl = deep * fresnel
     trans = wp.vec3(0.0)
@@ -371,7 +373,7 @@ def pass_kernel(
         if sh.side > 0.0:
             c_sky = sky_view(sky_table, sp_sky, sh.cos_sun_radius, d)
         else:
-            c_fog = _deep_color(sh, sh.sun_dir[1])
+            c_fog = _deep_color_below(sh)
     elif sh.side > 0.0:
         kind = int(KIND_WATER)
         c_spec, c_refl, c_trans, c_foam, coverage, n = water_terms(
@@ -393,13 +395,13 @@ def pass_kernel(
                 c_obj = wp.cw_mul(c_obj, tr)
                 c_fog = haze
         else:
-            trv = _transmittance(sh.absorption, t)
+            trv = _transmittance(sh.attenuation, t)
             c_spec = wp.cw_mul(c_spec, trv)
             c_refl = wp.cw_mul(c_refl, trv)
             c_trans = wp.cw_mul(c_trans, trv)
             c_foam = wp.cw_mul(c_foam, trv)
             c_obj = wp.cw_mul(c_obj, trv)
-            c_fog = wp.cw_mul(_deep_color(sh, sh.sun_dir[1]), wp.vec3(1.0) - trv)
+            c_fog = wp.cw_mul(_deep_color_below(sh), wp.vec3(1.0) - trv)
     if split != 0:
         c_spec = c_spec * cover
         c_refl = c_refl * cover

@@ -27,21 +27,30 @@ the sun, n the shading normal):
   by the exact Fresnel F at max(n.v, alpha): the facets seen at grazing view lean toward
   the eye, so the mean incidence is no more grazing than the lobe allows. 1 - F of the
   same factor enters the water.
-- Body (Atlas 2019): (1 - F) times
-  Ls = [k1 H max(0, l.-v)^p1 (0.5 - 0.5 l.n)^p2 + k2 max(0, v.n)^p3] Css E_sun
-       / (1 + Lambda(l)) + k3 Css (max(0, n.l) E_sun + E_sky),
-  k1..k3 = ``water.sss_crest``, ``sss_view``, ``sss_ambient``, p1..p3 (Atlas: 4, 3, 2) =
+- Body: the optically deep water's upwelling light from its inherent optical properties
+  (`optics.water_medium`: pure water, Pope and Fry 1997, and sea water, Morel 1974;
+  chlorophyll ``water.chlorophyll`` with Bricaud et al. 1998 absorption, Morel and
+  Maritorena 2001 scattering, CDOM ``water.cdom_ratio``). Spectrally on the host: u =
+  b_b / (a + b_b), rrs = L_u(0-) / E_d(0-) = 0.0949 u + 0.0794 u^2 (Gordon et al. 1988),
+  the light the surface returns 1 / (1 - 1.7 rrs) (Lee et al. 2002), integrated under
+  D65 into linear sRGB (`optics.water_body_rrs_rgb`). Per pixel (1 - F) times
+  L_u / n^2 = rrs E_d(0-) / n^2, E_d(0-) = E_sun max(l.y, 0) (1 - F_sun) + E_sky (1 - F_sky),
+  F_sun the flat sea's Fresnel for the sun, F_sky its hemispherical albedo, E_sky the
+  sky's irradiance on a horizontal surface (integrated once per renderer). The view and
+  sun angle dependence of f/Q (Morel and Gentili 1993) is not modelled.
+  Artistic, on top and off by default: the Atlas 2019 terms
+  [k1 H max(0, l.-v)^p1 (0.5 - 0.5 l.n)^p2 + k2 max(0, v.n)^p3] Css E_sun
+  / (1 + Lambda(l)) + k3 Css (max(0, n.l) E_sun + E_sky),
+  k1..k3 = ``water.sss_crest``, ``sss_view``, ``sss_ambient`` (0 by default), p1..p3 =
   ``water.sss_crest_power``, ``sss_back_power``, ``sss_view_power``,
-  Css = ``water.scatter_color``,
-  H = clamp(height ``water.sss_height_scale``, 0, 1), E_sky the sky's irradiance on a
-  horizontal surface (integrated once per renderer). Ls is the radiance an optically deep
-  body scatters back: the deep-water colour.
+  Css = ``water.scatter_color``, H = clamp(height ``water.sss_height_scale``, 0, 1).
 - Refraction: where ``ocean.depth`` is finite, the view ray refracted by Snell's law
-  reaches the seabed after d metres; Beer-Lambert T = exp(-a d), a = ``water.absorption``
-  or pure water (Pope and Fry 1997, `optics.effective_absorption_rgb`), blends the
-  deep-water colour toward the seabed (albedo ``water.seabed_albedo``, lit by the
-  refracted sun and the sky through the water column). Deep water (the default) is the deep colour.
-  A camera under water sees everything through exp(-a t) toward the deep colour.
+  reaches the seabed after d metres; T = exp(-(a + b_b) d) (a = ``water.absorption`` or the
+  medium's band-effective absorption, b_b its backscattering: forward-scattered light goes
+  on, Gordon's quasi-single scattering) blends the deep body toward the seabed (albedo
+  ``water.seabed_albedo``, lit by the refracted sun and the sky through the same column).
+  Deep water (the default) is the deep body. A camera under water sees everything through
+  exp(-(a + b_b) t) toward the deep body's radiance in water, n^2 L_u / n^2 = L_u.
 - Foam: coverage from ``frame.foam`` (filtered like the normal), a diffuse look with
   albedo ``water.foam_color`` (`brdf.object_brdf`, roughness ``water.foam_roughness``,
   under the sun and the sky), mixed over the water by coverage.
@@ -156,6 +165,11 @@ class ShadeParams:
     """GGX alpha of the resolved water surface [1]."""
     absorption: wp.vec3
     """[1/m]"""
+    attenuation: wp.vec3
+    """a + b_b of the water [1/m]: the Beer-Lambert coefficient of the body's light along
+    the column (forward-scattered light goes on; Gordon's quasi-single scattering)."""
+    body_rrs: wp.vec3
+    """L_u(0-) / (n^2 E_d(0-)) of the optically deep body [1/sr] (`optics.water_body_rrs_rgb`)."""
     scatter: wp.vec3
     k_crest: float
     k_view: float
@@ -276,11 +290,26 @@ def _sky_up(d: wp.vec3):
 
 
 @wp.func
+def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float):
+    """Upwelling radiance of the optically deep body just below the surface over n^2 (what
+    (1 - F) carries out of the water): rrs E_d(0-) / n^2, with E_d(0-) the sun's
+    irradiance ``e_sun`` on the horizontal through the flat sea's 1 - F and the sky's
+    through 1 - its hemispherical Fresnel albedo."""
+    e_d = e_sun * (wp.max(sun_cos, 0.0) * (1.0 - sh.sun_fresnel)) + sh.sky_irradiance * (
+        1.0 - sh.fresnel_albedo)
+    return wp.cw_mul(sh.body_rrs, e_d)
+
+
+@wp.func
 def _deep_color(sh: ShadeParams, sun_cos: float):
-    """Radiance an optically deep body scatters up toward the zenith (the deep colour)."""
-    e = sh.sun_irradiance
-    return wp.cw_mul(sh.scatter, sh.k_view * e + sh.k_ambient * (wp.max(sun_cos, 0.0) * e
-                                                                   + sh.sky_irradiance))
+    """Radiance of the optically deep body as it leaves the water, per 1 - F (`_body`)."""
+    return _body(sh, sh.sun_irradiance, sun_cos)
+
+
+@wp.func
+def _deep_color_below(sh: ShadeParams):
+    """The deep body's radiance seen under water: n^2 `_deep_color` (radiance in water)."""
+    return _deep_color(sh, sh.sun_dir[1]) * (sh.ior * sh.ior)
 
 
 @wp.func
@@ -314,9 +343,10 @@ def _seabed(sh: ShadeParams, depth: float):
     # The refracted sun's cosine under water; the flux through a horizontal interface
     # reaches the horizontal bed unchanged, less reflection and absorption.
     mu = wp.sqrt(wp.max(1.0 - (1.0 - sh.sun_dir[1] * sh.sun_dir[1]) / (sh.ior * sh.ior), 0.0))
-    sun = wp.cw_mul(sh.sun_irradiance, _transmittance(sh.absorption, depth / wp.max(mu, 0.05)))
+    sun = wp.cw_mul(sh.sun_irradiance,
+                    _transmittance(sh.attenuation, depth / wp.max(mu, 0.05)))
     sun = sun * (wp.max(sh.sun_dir[1], 0.0) * (1.0 - sh.sun_fresnel))
-    sky_in = wp.cw_mul(sh.sky_irradiance, _transmittance(sh.absorption, depth * 1.4142))
+    sky_in = wp.cw_mul(sh.sky_irradiance, _transmittance(sh.attenuation, depth * 1.4142))
     return wp.cw_mul(sh.seabed_albedo, sun + sky_in * (1.0 - sh.fresnel_albedo)) * (1.0 / wp.pi)
 
 
@@ -356,14 +386,16 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     # Fresnel factor splits what is reflected from what enters the water.
     fresnel = brdf.fresnel_dielectric(wp.max(nv, alpha), sh.ior)
 
-    # Body: the Atlas subsurface approximation (the deep-water colour).
+    # Body: the optically deep water's upwelling light from its IOPs, plus the artistic
+    # Atlas crest scattering on top (off by default).
     height = wp.clamp(p[1] * sh.height_scale, 0.0, 1.0)
     toward_sun = wp.max(wp.dot(l, d), 0.0)
     back = 0.5 - 0.5 * nl
     crest = _ipow(toward_sun, sh.crest_power) * _ipow(back, sh.back_power)
     lobe = sh.k_crest * height * crest + sh.k_view * _ipow(nv, sh.view_power)
-    body = wp.cw_mul(sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
-                     + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
+    body = _body(sh, e, l[1]) + wp.cw_mul(
+        sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
+        + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
     if sh.depth > 0.0:
         # Finite depth: the refracted view ray reaches the seabed after `path`; Beer-Lambert
         # blends the deep colour toward the sunlit and skylit bed behind it.
@@ -372,7 +404,7 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
             depth = wp.max(p[1] + sh.depth, 0.0)
             path = depth / wp.max(-wt[1], 1.0e-3)
             bed = _seabed(sh, depth)
-            tr = _transmittance(sh.absorption, path)
+            tr = _transmittance(sh.attenuation, path)
             body = wp.cw_mul(body, wp.vec3(1.0) - tr) + wp.cw_mul(bed, tr)
 
     water = spec + env * fresnel + body * (1.0 - fresnel)
@@ -397,7 +429,7 @@ def shade_water_below(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     s, _foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
     n = -sample_normal(s)  # toward the eye, down into the water
     n = _face(n, v)
-    deep = _deep_color(sh, sh.sun_dir[1])
+    deep = _deep_color_below(sh)
     fresnel = brdf.fresnel_dielectric(-wp.dot(n, v), sh.ior)  # from the inside
     color = deep * fresnel
     wt, ok = brdf.refract(v, -n, sh.ior)
@@ -513,7 +545,7 @@ def shade_kernel(
         if sh.side > 0.0:
             color = sky_view(sky_table, sp_sky, sh.cos_sun_radius, d)
         else:
-            color = _deep_color(sh, sh.sun_dir[1])
+            color = _deep_color_below(sh)
     elif sh.side > 0.0:
         color = shade_water(sh, sky_table, data, offsets, table, objects, object_count,
                             o + t * d, hit[1], hit[2], d, t, cam.pixel_angle)
@@ -525,9 +557,8 @@ def shade_kernel(
             color = _fog(sh, sky_table, color, d, t)
         else:
             # Under water: Beer-Lambert along the view ray toward the deep-water colour.
-            tr = _transmittance(sh.absorption, t)
-            color = wp.cw_mul(color, tr) + wp.cw_mul(_deep_color(sh, sh.sun_dir[1]),
-                                                     wp.vec3(1.0) - tr)
+            tr = _transmittance(sh.attenuation, t)
+            color = wp.cw_mul(color, tr) + wp.cw_mul(_deep_color_below(sh), wp.vec3(1.0) - tr)
 
     if sp.samples == 1:
         # One sample sits at the pixel centre with weight 1: no accumulation (saves the
@@ -644,18 +675,19 @@ class Renderer:
 
     @functools.cached_property
     def _optics(self):
-        """(flat-sea Fresnel reflectance of the sun, absorption [1/m]): fixed per config."""
+        """(flat-sea Fresnel reflectance of the sun, absorption [1/m], a + b_b [1/m], the
+        body's rrs / n^2 [1/sr]): fixed per config (`optics.water_medium`)."""
+        from oceanwarp.render import optics
+
         w = self.cfg.water
         sun_mu = max(math.sin(math.radians(self.cfg.sun.elevation)), 0.0)
         sun_fresnel = float(brdf.fresnel_dielectric_np(np.array([sun_mu]),
                                                        np.array([float(w.ior)]))[0])
-        if w.absorption is not None:
-            absorption = np.asarray(w.absorption, dtype=np.float64)
-        else:
-            from oceanwarp.render import optics
-
-            absorption = optics.effective_absorption_rgb()
-        return sun_fresnel, absorption
+        medium = optics.water_medium(w)
+        absorption = np.asarray(medium.absorption, dtype=np.float64)
+        attenuation = absorption + np.asarray(medium.backscattering, dtype=np.float64)
+        body_rrs = optics.water_body_rrs_rgb(w) / float(w.ior) ** 2
+        return sun_fresnel, absorption, attenuation, body_rrs
 
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
@@ -670,10 +702,12 @@ class Renderer:
         sh.sky_irradiance = wp.vec3(*self.env.sky_irradiance.astype(np.float32))
         sh.ior = float(w.ior)
         sh.fresnel_albedo = _fresnel_albedo(float(w.ior))
-        sh.sun_fresnel, absorption = self._optics
+        sh.sun_fresnel, absorption, attenuation, body_rrs = self._optics
         sh.seabed_albedo = wp.vec3(*w.seabed_albedo)
         sh.alpha = float(w.roughness) ** 2
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
+        sh.attenuation = wp.vec3(*attenuation.astype(np.float32))
+        sh.body_rrs = wp.vec3(*body_rrs.astype(np.float32))
         sh.scatter = wp.vec3(*w.scatter_color)
         sh.k_crest = float(w.sss_crest)
         sh.k_view = float(w.sss_view)
