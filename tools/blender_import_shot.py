@@ -19,8 +19,9 @@ camera data):
   it) as an Environment Texture rotated +90 deg about Z, which puts the image centre
   (USD +Z, -Y in Blender's Z-up world) where it belongs; strength 1, so world radiance
   is the HDRI's, in the same units as the sun;
-- the water: a transmissive dielectric (Principled BSDF, transmission 1, the stage's
-  ior, roughness from the per-vertex ``roughness`` attribute where the mesh has one)
+- the water: a transmissive dielectric (a Glass BSDF with a Beckmann lobe -- the sea's
+  unresolved slopes are Gaussian -- the stage's ior, roughness from the per-vertex
+  ``roughness`` attribute where the mesh has one)
   over a homogeneous volume with the water's absorption and scattering coefficients
   (Volume Absorption + Volume Scatter), so light that enters the sea is absorbed or
   scattered back as in deep water.
@@ -41,6 +42,8 @@ import os
 import sys
 
 PROPERTY_PREFIX = "oceanwarp:"
+WATER_DISTRIBUTION = os.environ.get("OCEANWARP_WATER_DISTRIBUTION", "BECKMANN")
+"""Microfacet distribution of the water's Glass BSDF (BECKMANN, GGX or MULTI_GGX)."""
 DOME_ROTATION_Z_DEG = 90.0
 """Rotation of the latlong lookup about Blender's Z: Cycles' equirectangular centre
 (u = 0.5) looks along +X, OpenEXR's along USD +Z, which is Blender's -Y."""
@@ -146,11 +149,13 @@ def _setup_water(scene, props: dict):
     mat.use_nodes = True
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
     nodes.clear()
-    bsdf = nodes.new("ShaderNodeBsdfPrincipled")
-    bsdf.inputs["Base Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-    bsdf.inputs["Metallic"].default_value = 0.0
+    # A dielectric interface with a Beckmann lobe: the unresolved sea slopes are Gaussian
+    # (Cox and Munk 1954), which is Beckmann's microfacet distribution; the roughness is
+    # Blender's perceptual one (alpha = r^2), as the stage's primvar is.
+    bsdf = nodes.new("ShaderNodeBsdfGlass")
+    bsdf.distribution = WATER_DISTRIBUTION
+    bsdf.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
     bsdf.inputs["IOR"].default_value = float(props.get("water_ior", 1.333))
-    bsdf.inputs["Transmission Weight"].default_value = 1.0
     bsdf.inputs["Roughness"].default_value = float(props.get("water_roughness", 0.08))
     has_roughness = "roughness" in ocean.data.attributes
     if has_roughness:
