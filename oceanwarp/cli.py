@@ -56,6 +56,7 @@ COMMANDS = [
     ("bake", "bake", "bake displacement, normal and foam maps to EXR"),
     ("spectrum", "spectrum", "report the sea state of a config's spectrum"),
     ("export-usd", "export_usd", "export the animated ocean mesh to USD"),
+    ("sky", "sky", "write the sky of a config as a latitude-longitude HDRI (EXR)"),
     ("regress", "regress", "render regression cases and compare them with golden frames"),
     ("bless", "bless", "accept reviewed frames from the last regress run as goldens"),
     ("validate", "validate", "check config files and list every error"),

@@ -87,7 +87,7 @@ TRANSMITTANCE_SIZE = (256, 64)
 """(mu, r) texels of the transmittance table (Hillaire 2020)."""
 MULTIPLE_SCATTERING_SIZE = 32
 """(mu_s, r) texels per side of the multiple-scattering table (Hillaire 2020)."""
-TRANSMITTANCE_STEPS = 40
+TRANSMITTANCE_STEPS = 64
 MULTIPLE_SCATTERING_STEPS = 20
 SKY_STEPS = 30
 """Ray-march steps of the tables and of a sky ray (quadratic spacing for the sky)."""
@@ -242,15 +242,17 @@ def transmittance_r_mu_to_uv(atm: AtmosphereParams, r: float, mu: float):
 
 @wp.func
 def optical_depth_to_top(atm: AtmosphereParams, r: float, mu: float, steps: int):
-    """Optical depth from radius r along mu to the top of the atmosphere (midpoint rule)."""
+    """Optical depth from radius r along mu to the top of the atmosphere: the midpoint
+    rule in s with t = L s^2 (dt = 2 L s ds), dense where the air is, near the start."""
     length = ray_sphere_exit(r, mu, atm.top_radius)
-    dt = length / float(steps)
+    ds = 1.0 / float(steps)
     tau = spectrum()
     for i in range(steps):
-        t = (float(i) + 0.5) * dt
+        s = (float(i) + 0.5) * ds
+        t = length * s * s
         ri = wp.sqrt(r * r + t * t + 2.0 * r * mu * t)
         _ray, _mie, ext = scattering_at(atm, ri - atm.bottom_radius)
-        tau = tau + ext * dt
+        tau = tau + ext * (2.0 * length * s * ds)
     return tau
 
 

@@ -509,19 +509,19 @@ class Environment:
         az0 = math.radians(LATLONG_AZIMUTH0_DEG)
         sun = self.sun_dir
         return {
-            "oceanwarp:sky_model": self.model,
-            "oceanwarp:up_axis": "Y",
-            "oceanwarp:column0_azimuth_deg": LATLONG_AZIMUTH0_DEG,
-            "oceanwarp:column0_direction": [math.cos(az0), 0.0, math.sin(az0)],
-            "oceanwarp:azimuth_convention": "degrees from +X toward +Z; columns grow in "
+            "sky_model": self.model,
+            "up_axis": "Y",
+            "column0_azimuth_deg": LATLONG_AZIMUTH0_DEG,
+            "column0_direction": [math.cos(az0), 0.0, math.sin(az0)],
+            "azimuth_convention": "degrees from +X toward +Z; columns grow in "
                                             "azimuth; row 0 zenith, last row nadir",
-            "oceanwarp:sun_direction": [float(x) for x in sun],
-            "oceanwarp:sun_elevation_deg": math.degrees(math.asin(max(-1.0, min(1.0, sun[1])))),
-            "oceanwarp:sun_azimuth_deg": math.degrees(math.atan2(sun[2], sun[0])),
-            "oceanwarp:sun_angular_diameter_deg": math.degrees(2.0 * self.sun_angular_radius),
-            "oceanwarp:sun_irradiance": [float(x) for x in self.sun_irradiance],
-            "oceanwarp:sky_irradiance": [float(x) for x in self.sky_irradiance],
-            "oceanwarp:units": "linear sRGB; radiance in E0/sr, irradiance in E0 = "
+            "sun_direction": [float(x) for x in sun],
+            "sun_elevation_deg": math.degrees(math.asin(max(-1.0, min(1.0, sun[1])))),
+            "sun_azimuth_deg": math.degrees(math.atan2(sun[2], sun[0])),
+            "sun_angular_diameter_deg": math.degrees(2.0 * self.sun_angular_radius),
+            "sun_irradiance": [float(x) for x in self.sun_irradiance],
+            "sky_irradiance": [float(x) for x in self.sky_irradiance],
+            "units": "linear sRGB; radiance in E0/sr, irradiance in E0 = "
                                f"{sky.SOLAR_ILLUMINANCE_LUX:g} lx (extraterrestrial solar "
                                "illuminance)",
         }
