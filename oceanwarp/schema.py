@@ -367,6 +367,9 @@ class Water(Strict):
     )
     foam_color: RGB = F((0.9, 0.9, 0.88), "Albedo of foam [1].")
     foam_roughness: StrictFloat = F(0.9, "Roughness of foam [1].", ge=0.0, le=1.0)
+    foam_diffuse_roughness: StrictFloat = F(
+        0.0, "Oren-Nayar roughness sigma of foam's diffuse lobe (EON); 0 is Lambert [1].",
+        ge=0.0, le=1.0)
     shadows: StrictBool = F(True, "Scene objects cast shadows on the water.")
 
 
@@ -383,6 +386,10 @@ class Material(Strict):
     albedo: RGB = F((0.8, 0.2, 0.1), "Base colour [1].")
     roughness: StrictFloat = F(0.4, "Perceptual roughness [1].", ge=0.0, le=1.0)
     metallic: StrictFloat = F(0.0, "Metalness [1].", ge=0.0, le=1.0)
+    diffuse_roughness: StrictFloat = F(
+        0.0, "Oren-Nayar roughness sigma of the diffuse lobe (energy-preserving, EON; "
+        "OpenPBR's base_diffuse_roughness), apart from the specular roughness; 0 is "
+        "Lambert [1].", ge=0.0, le=1.0)
 
 
 class SceneObject(Strict):

@@ -18,6 +18,21 @@ gradient noise (gradients at integer lattice points from a hash of (seed, layer,
 point wrapped by P_i), quintic fade), so every layer, and the sum, tiles the patch.
 Slopes come from the analytic gradient. The frame has one cascade, no horizontal
 displacement (Dx = Dz = Dxx = Dzz = Dxz = 0) and no foam.
+
+Normals: the frame's normal is (-dh/dx, 1, -dh/dz) from that analytic gradient, exact
+to float32. ``noise_normal_tetrahedron`` is the seed's four-tap alternative (I. Quilez,
+"normals for an SDF"): the surface as the implicit function f(x, y, z) = y - h(x, z),
+n = normalize(sum_i k_i f(p + e k_i)) over the tetrahedron corners k_i = (1,-1,-1),
+(-1,-1,1), (-1,1,-1), (1,1,1). The y part sums to 4 e (0, 1, 0), so it needs the height
+at four points (x +- e, z +- e) only: the x and z rows are central differences averaged
+over the other axis (error O(e^2)), the y row carries -4 e^2 h_xz (first order in e).
+The step e is ``TETRAHEDRON_STEP`` times the finest layer's lattice cell, which
+balances truncation against float32 rounding of the heights and lattice coordinates:
+measured within 0.019 degrees of the analytic normal for the default layers and 0.07
+degrees for 8 steep octaves (tests/test_normals.py). It costs four height evaluations
+where the analytic gradient costs about one, and is never more accurate, so the frame
+keeps the analytic slopes; the tetrahedron normal cross-checks them and serves callers
+that have only heights.
 """
 
 import math
@@ -34,6 +49,8 @@ wp.set_module_options({"enable_backward": False})
 
 SINE_WARP = wp.constant(0.5)
 """Noise warp of the sine layers' phase [turns per unit of noise]."""
+TETRAHEDRON_STEP = 1.0e-2
+"""Step of ``noise_normal_tetrahedron``, relative to the finest layer's lattice cell [1]."""
 
 
 @wp.struct
@@ -134,6 +151,37 @@ def noise_surface(layers: wp.array(dtype=NoiseLayer), patch: wp.float64, x: wp.f
             hx += a * nz[1] * s
             hz += a * nz[2] * s
     return wp.vec3(h, hx, hz)
+
+
+@wp.func
+def noise_normal_tetrahedron(layers: wp.array(dtype=NoiseLayer), patch: wp.float64,
+                             x: wp.float64, z: wp.float64, t: wp.float64,
+                             step: wp.float64) -> wp.vec3:
+    """Unit normal of the layered noise at (x, z) [m], time t [s], from four height taps
+    on a tetrahedron of step ``step`` [m] (module docstring)."""
+    h0 = noise_surface(layers, patch, x + step, z - step, t)[0]  # k = (1, -1, -1)
+    h1 = noise_surface(layers, patch, x - step, z + step, t)[0]  # k = (-1, -1, 1)
+    h2 = noise_surface(layers, patch, x - step, z - step, t)[0]  # k = (-1, 1, -1)
+    h3 = noise_surface(layers, patch, x + step, z + step, t)[0]  # k = (1, 1, 1)
+    e = float(step)
+    # sum_i k_i (k_i.y e - h_i): the y row of sum k_i k_i^T = 4 I gives the 4 e.
+    g = wp.vec3(-h0 + h1 + h2 - h3, 4.0 * e + h0 + h1 - h2 - h3, h0 - h1 + h2 - h3)
+    return wp.normalize(g)
+
+
+@wp.kernel
+def noise_normal_points(
+    layers: wp.array(dtype=NoiseLayer),
+    patch: wp.float64,
+    t: wp.float64,
+    step: wp.float64,
+    xs: wp.array(dtype=wp.float64),
+    zs: wp.array(dtype=wp.float64),
+    out: wp.array(dtype=wp.vec3),
+):
+    """out[p] = ``noise_normal_tetrahedron`` at world point p."""
+    p = wp.tid()
+    out[p] = noise_normal_tetrahedron(layers, patch, xs[p], zs[p], t, step)
 
 
 @wp.kernel
@@ -251,6 +299,26 @@ class NoiseOcean:
         self._compute_fields(t)
         return OceanFrame(time=t, patch_sizes=self.patch_sizes, fields=self.fields,
                           foam=self.foam)
+
+    def tetrahedron_step(self) -> float:
+        """The default step of `normals_tetrahedron` [m]: ``TETRAHEDRON_STEP`` finest cells."""
+        cells = max(int(p["cells"]) for p in self.layers_host)
+        return TETRAHEDRON_STEP * self.patch_sizes[0] / cells
+
+    def normals_tetrahedron(self, x, z, t: float, step: float | None = None) -> np.ndarray:
+        """Unit normals (..., 3) by `noise_normal_tetrahedron` at world points (x, z) [m],
+        time t [s], step [m] (default `tetrahedron_step`)."""
+        step = self.tetrahedron_step() if step is None else float(step)
+        x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64),
+                                   np.asarray(z, dtype=np.float64))
+        xs = wp.array(np.ascontiguousarray(x).ravel(), dtype=wp.float64, device=self.device)
+        zs = wp.array(np.ascontiguousarray(z).ravel(), dtype=wp.float64, device=self.device)
+        out = wp.empty(xs.shape[0], dtype=wp.vec3, device=self.device)
+        if xs.shape[0]:
+            wp.launch(noise_normal_points, dim=xs.shape[0],
+                      inputs=[self._layers, self.patch_sizes[0], float(t), step, xs, zs, out],
+                      device=self.device)
+        return out.numpy().reshape(x.shape + (3,))
 
     def sample(self, x, z, t: float) -> np.ndarray:
         """Exact (h, dh/dx, dh/dz) [m, 1, 1] at world points (x, z) [m], time t [s].

@@ -415,7 +415,7 @@ def fujii_oren_nayar(n: wp.vec3, v: wp.vec3, l: wp.vec3, sigma: float) -> float:
     s = l.v - (n.l)(n.v), t = max(n.l, n.v) where s > 0 and 1 otherwise (Fujii 2013),
     A = 1 / (1 + FUJII_A sigma). ``sigma`` in [0, 1] is the diffuse roughness (OpenPBR's
     ``base_diffuse_roughness``; not the slope angle of the 1994 paper). Single scattering
-    only: it loses energy as sigma grows (A = 0.78 at sigma = 1). Reciprocal in (v, l);
+    only: it loses energy as sigma grows (A = 0.7765 at sigma = 1). Reciprocal in (v, l);
     sigma = 0 is Lambert's 1 / pi exactly. Zero when v or l is below the surface. No
     cosine of l.
     """

@@ -53,6 +53,7 @@ the sun, n the shading normal):
   exp(-(a + b_b) t) toward the deep body's radiance in water, n^2 L_u / n^2 = L_u.
 - Foam: coverage from ``frame.foam`` (filtered like the normal), a diffuse look with
   albedo ``water.foam_color`` (`brdf.object_brdf`, roughness ``water.foam_roughness``,
+  diffuse roughness ``water.foam_diffuse_roughness`` (Oren-Nayar, `brdf.eon_diffuse`),
   under the sun and the sky), mixed over the water by coverage.
 - Shadows: with ``water.shadows``, a shadow ray toward the sun against the scene objects
   (penumbra of the sun disk).
@@ -180,6 +181,7 @@ class ShadeParams:
     height_scale: float
     foam_color: wp.vec3
     foam_roughness: float
+    foam_diffuse_roughness: float
     shadows: int
     aerial: AerialPerspective
     """The air between the eye and what it sees (`environment.aerial_apply`)."""
@@ -411,8 +413,11 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
 
     # Foam: a diffuse layer over the water.
     if foam > FOAM_MIN:
-        foam_lit = brdf.object_brdf(n, v, l, sh.foam_color, sh.foam_roughness, 0.0)
-        foam_lit = wp.cw_mul(foam_lit, e) + wp.cw_mul(sh.foam_color, sh.sky_irradiance) * (
+        foam_lit = brdf.object_brdf(n, v, l, sh.foam_color, sh.foam_roughness, 0.0,
+                                    sh.foam_diffuse_roughness)
+        foam_sky = brdf.eon_diffuse_albedo(wp.dot(n, v), sh.foam_color,
+                                           sh.foam_diffuse_roughness)
+        foam_lit = wp.cw_mul(foam_lit, e) + wp.cw_mul(foam_sky, sh.sky_irradiance) * (
             1.0 / wp.pi)
         water = water + (foam_lit - water) * foam
     return water
@@ -449,8 +454,8 @@ def shade_object(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     l = sh.sun_dir
     vis = scene.sun_visibility(objects, object_count, p + n * 1.0e-3, l, sh.tan_sun_radius,
                                oid)
-    direct = wp.cw_mul(brdf.object_brdf(n, v, l, obj.albedo, obj.roughness, obj.metallic),
-                       sh.sun_irradiance) * vis
+    direct = wp.cw_mul(brdf.object_brdf(n, v, l, obj.albedo, obj.roughness, obj.metallic,
+                                        obj.diffuse_roughness), sh.sun_irradiance) * vis
     # Ambient: the sky above, the sea below (the deep colour plus the sky it reflects,
     # with water's hemispherical Fresnel albedo), blended by the normal's elevation.
     deep = _deep_color(sh, sh.sun_dir[1])
@@ -458,7 +463,9 @@ def shade_object(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     sea = deep * (1.0 - sh.fresnel_albedo) + sky_mean * sh.fresnel_albedo
     up = 0.5 + 0.5 * n[1]
     ambient_in = sky_mean * up + sea * (1.0 - up)
-    diffuse = wp.cw_mul(obj.albedo, ambient_in) * (1.0 - obj.metallic)
+    # The diffuse lobe under this near-uniform light reflects its directional albedo.
+    rho = brdf.eon_diffuse_albedo(wp.dot(n, v), obj.albedo, obj.diffuse_roughness)
+    diffuse = wp.cw_mul(rho, ambient_in) * (1.0 - obj.metallic)
     f0 = wp.lerp(wp.vec3(brdf.DEFAULT_DIELECTRIC_F0), obj.albedo, obj.metallic)
     r = brdf.reflect(v, n)
     env = deep
@@ -718,6 +725,7 @@ class Renderer:
         sh.height_scale = float(w.sss_height_scale)
         sh.foam_color = wp.vec3(*w.foam_color)
         sh.foam_roughness = float(w.foam_roughness)
+        sh.foam_diffuse_roughness = float(w.foam_diffuse_roughness)
         sh.shadows = int(bool(w.shadows))
         sh.aerial = self.env.aerial
         depth = cfg.ocean.depth

@@ -10,9 +10,29 @@ sits ``draft`` below the ocean surface above its (x, z) (`heights_at` with all c
 and the object is tilted so that its local +Y follows the ocean normal there, after its
 own Euler rotation (XYZ order: R = Rz Ry Rx, applied to local coordinates).
 
-Device functions: ``scene_map``, ``trace_objects``, ``object_normal`` (central
-differences), ``sun_visibility`` (a shadow ray toward the sun with the penumbra of the
+Device functions: ``scene_map``, ``trace_objects``, ``object_normal`` (four SDF taps on
+a tetrahedron, below), ``sun_visibility`` (a shadow ray toward the sun with the penumbra of the
 finite sun: the smallest d / (t tan(sun radius)) along the ray, smoothstepped).
+
+Normals by the tetrahedron technique (I. Quilez, "normals for an SDF",
+https://iquilezles.org/articles/normalsSDF/): n = normalize(sum_i k_i d(p + h k_i)) with
+k_i the corners (1,-1,-1), (-1,-1,1), (-1,1,-1), (1,1,1) of a tetrahedron: four
+distance evaluations where central differences take six. Since sum_i k_i = 0 and
+sum_i k_i k_i^T = 4 I it is the gradient, but only to first order: the third moment
+sum_i k_i k_i k_i does not vanish (its xyz entries are 4), which leaves an error of h
+times the mixed second derivatives (d_yz, d_xz, d_xy), at most h / (2 r) rad on a sphere
+of radius r. The taps are offsets from the object's centre (p - c + h k_i, in world
+axes, each rotated into the object's frame for its distance), so their float32 rounding
+(~1e-7 of the size over the step) depends on the object's size, not on its distance from
+the world origin. (Rotating p - c into the object's frame once and tapping there is as
+accurate, but its rounding differed between the beauty's and the passes' kernel modules,
+by up to 3e-4 of an object's radiance, which broke the exact sum of the render passes;
+probably their different compiler flags.) The step
+h = ``NORMAL_EPSILON`` times the object's largest size component balances the two:
+measured on a 1.7 m sphere, within 0.028 degrees of (p - c) / r (mean 0.004) at 30 m
+and at 5 km from the origin alike, where the former world-frame central differences
+erred by up to 0.16 degrees beyond 300 m. Box edges are rounded over about h, far below
+a pixel at any distance the march resolves.
 """
 
 from __future__ import annotations
@@ -38,8 +58,9 @@ TRACE_STEPS = wp.constant(128)
 """Sphere-tracing step limit per ray."""
 HIT_EPSILON = wp.constant(2.0e-4)
 """Surface distance accepted as a hit, relative to the distance along the ray [1]."""
-NORMAL_EPSILON = wp.constant(1.0e-3)
-"""Central-difference step of object normals, relative to the object's size [1]."""
+NORMAL_EPSILON = wp.constant(5.0e-4)
+"""Tetrahedron step h of object normals, relative to the object's largest size [1]:
+first-order truncation (~h / 2 rad on a sphere) against float32 rounding (~1e-7 / h)."""
 FLOAT_ITERATIONS = 6
 """Fixed-point steps of the displacement inversion when placing floating objects."""
 
@@ -61,6 +82,8 @@ class ObjectParams:
     albedo: wp.vec3
     roughness: float
     metallic: float
+    diffuse_roughness: float
+    """Oren-Nayar sigma of the diffuse lobe (`brdf.eon_diffuse`) [1]."""
 
 
 @dataclass(frozen=True)
@@ -147,16 +170,20 @@ def trace_objects(objects: wp.array(dtype=ObjectParams), count: int, o: wp.vec3,
 
 @wp.func
 def object_normal(obj: ObjectParams, p: wp.vec3):
-    """Unit outward normal of one object at ``p``, by central differences."""
-    e = NORMAL_EPSILON * wp.max(obj.size[0], wp.max(obj.size[1], obj.size[2]))
-    ex = wp.vec3(e, 0.0, 0.0)
-    ey = wp.vec3(0.0, e, 0.0)
-    ez = wp.vec3(0.0, 0.0, e)
-    g = wp.vec3(
-        object_distance(obj, p + ex) - object_distance(obj, p - ex),
-        object_distance(obj, p + ey) - object_distance(obj, p - ey),
-        object_distance(obj, p + ez) - object_distance(obj, p - ez),
-    )
+    """Unit outward normal (world) of one object at world point ``p``: four SDF taps on a
+    tetrahedron of step h around ``p``, taken relative to the object's centre (module
+    docstring)."""
+    h = NORMAL_EPSILON * wp.max(obj.size[0], wp.max(obj.size[1], obj.size[2]))
+    rt = wp.transpose(obj.rotation)
+    dp = p - obj.center
+    k0 = wp.vec3(1.0, -1.0, -1.0)
+    k1 = wp.vec3(-1.0, -1.0, 1.0)
+    k2 = wp.vec3(-1.0, 1.0, -1.0)
+    k3 = wp.vec3(1.0, 1.0, 1.0)
+    g = (k0 * shape_distance(obj.shape, obj.size, rt * (dp + h * k0))
+         + k1 * shape_distance(obj.shape, obj.size, rt * (dp + h * k1))
+         + k2 * shape_distance(obj.shape, obj.size, rt * (dp + h * k2))
+         + k3 * shape_distance(obj.shape, obj.size, rt * (dp + h * k3)))
     length = wp.length(g)
     if length > 0.0:
         return g / length
@@ -190,7 +217,28 @@ def sun_visibility(objects: wp.array(dtype=ObjectParams), count: int, p: wp.vec3
     return v * v * (3.0 - 2.0 * v)
 
 
+@wp.kernel
+def _object_normal_kernel(objects: wp.array(dtype=ObjectParams), index: int,
+                          points: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    out[i] = object_normal(objects[index], points[i])
+
+
 # ----------------------------------------------------------------------------- host
+
+
+def object_normal_np(objects: SceneObjects, index: int, points, device=None) -> np.ndarray:
+    """``object_normal`` of object ``index`` of ``objects`` (as placed) at world
+    ``points`` (..., 3) [m]: unit normals (..., 3). ``device`` defaults to the objects'."""
+    dev = objects.device if device is None else wp.get_device(device)
+    pts = np.asarray(points, dtype=np.float32)
+    flat = wp.array(np.ascontiguousarray(pts.reshape(-1, 3)), dtype=wp.vec3, device=dev)
+    arr = objects.array if dev == objects.device else objects.array.to(dev)
+    out = wp.empty(flat.shape[0], dtype=wp.vec3, device=dev)
+    if flat.shape[0]:
+        wp.launch(_object_normal_kernel, dim=flat.shape[0], inputs=[arr, int(index), flat, out],
+                  device=dev)
+    return out.numpy().reshape(pts.shape)
 
 
 def euler_xyz(degrees) -> np.ndarray:
@@ -257,6 +305,7 @@ def object_params(objects: list[SceneObject], placed: list[PlacedObject]) -> lis
         s.albedo = wp.vec3(*o.material.albedo)
         s.roughness = float(o.material.roughness)
         s.metallic = float(o.material.metallic)
+        s.diffuse_roughness = float(o.material.diffuse_roughness)
         out.append(s)
     return out
 
