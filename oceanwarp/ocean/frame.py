@@ -40,6 +40,11 @@ class OceanFrame:
     # wavenumber above k, in the continuous spectrum [1]), k increasing. Empty when
     # unknown (e.g. the noise model).
     unresolved_slope_variance: tuple[tuple[float, float], ...] = ()
+    # The same slopes per axis, for the anisotropic (Beckmann) lobe of the shading:
+    # (k [rad/m], var_xx, var_zz, cov_xz of the slopes dh/dx, dh/dz of all modes above k
+    # [1]), in world x and z, on the same k; var_xx + var_zz is the variance above.
+    # Empty when unknown.
+    unresolved_slope_covariance: tuple[tuple[float, float, float, float], ...] = ()
 
     @property
     def resolution(self) -> int:

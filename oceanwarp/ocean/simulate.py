@@ -527,6 +527,62 @@ def _slope_variance_table(ocean, patch_sizes, resolution) -> tuple[tuple[float, 
     return tuple((float(k), float(v)) for k, v in zip(ks, var, strict=True))
 
 
+SLOPE_COV_PER_DECADE = 300
+"""Wavenumbers per decade of the slope covariance quadrature [1/decade]."""
+SLOPE_COV_DIRECTIONS = 180
+"""Directions of k in the slope covariance quadrature (periodic: exact for the spreading's
+smooth harmonics) [1]."""
+
+
+def slope_covariance_above(ocean, k_values) -> np.ndarray:
+    """Per-axis slope statistics [1] of the modes with k < |k'| < k_max: (var_xx, var_zz,
+    cov_xz) = int (kx^2, kz^2, kx kz) Psi(kx, kz) dkx dkz over the directional spectrum
+    (`spectrum.wavenumber_spectrum`: wind sea, its spreading and against-wind factor,
+    swell), in world x and z, shape (len(k_values), 3). Up-wind and cross-wind variances
+    as Cox and Munk (1954) measured them; their sum is `spectrum.slope_variance_above`
+    (the same upper end k_max, the gravity-capillary crossover, or 100 times it with
+    ocean.capillary). Polar quadrature: trapezoid in ln k (SLOPE_COV_PER_DECADE) and the
+    periodic rule in direction (SLOPE_COV_DIRECTIONS)."""
+    from oceanwarp.ocean import spectrum
+
+    kv = np.atleast_1d(np.asarray(k_values, dtype=np.float64))
+    out = np.zeros((kv.size, 3))
+    total = spectrum.slope_variance_above(ocean, np.array([max(kv.min(), 1e-6)]))
+    if float(np.asarray(total).reshape(-1)[0]) <= 0.0:
+        return out
+    st = float(ocean.surface_tension) or spectrum.SURFACE_TENSION_WATER
+    k_max = math.sqrt(ocean.gravity / st) * (100.0 if ocean.capillary else 1.0)
+    k_lo = max(min(float(kv.min()), k_max / 10.0), 1e-6)
+    count = max(2, int(math.ceil(SLOPE_COV_PER_DECADE * math.log10(k_max / k_lo))) + 1)
+    k = np.geomspace(k_lo, k_max, count)
+    theta = np.arange(SLOPE_COV_DIRECTIONS) * (2.0 * math.pi / SLOPE_COV_DIRECTIONS)
+    c, s = np.cos(theta), np.sin(theta)
+    kx = k[:, None] * c[None, :]
+    kz = k[:, None] * s[None, :]
+    psi = np.asarray(spectrum.wavenumber_spectrum(kx, kz, ocean), dtype=np.float64)
+    dtheta = 2.0 * math.pi / SLOPE_COV_DIRECTIONS
+    # dkx dkz = k dk dtheta = k^2 dln(k) dtheta; the slope weights add k^2.
+    k4 = (k**4)[:, None] * psi * dtheta
+    y = np.stack([(k4 * c * c).sum(1), (k4 * s * s).sum(1), (k4 * c * s).sum(1)], axis=-1)
+    du = np.diff(np.log(k))[:, None]
+    seg = 0.5 * (y[1:] + y[:-1]) * du
+    above = np.concatenate([np.cumsum(seg[::-1], axis=0)[::-1], np.zeros((1, 3))])
+    lk = np.log(np.clip(kv, k[0], k[-1]))
+    for j in range(3):
+        out[:, j] = np.interp(lk, np.log(k), above[:, j])
+    out[kv >= k_max] = 0.0
+    return out
+
+
+def _slope_covariance_table(ocean, patch_sizes,
+                            resolution) -> tuple[tuple[float, float, float, float], ...]:
+    """(k, var_xx, var_zz, cov_xz of the slopes above k) on `_slope_variance_table`'s k."""
+    ks = np.array([k for k, _ in _slope_variance_table(ocean, patch_sizes, resolution)])
+    cov = slope_covariance_above(ocean, ks)
+    return tuple((float(k), float(a), float(b), float(c))
+                 for k, (a, b, c) in zip(ks, cov, strict=True))
+
+
 class OceanSimulation:
     """Tessendorf FFT ocean of a validated `Config`: allocate once, `frame(t)` per frame.
 
@@ -620,6 +676,7 @@ class OceanSimulation:
         self.foam = wp.zeros((C, n, n), dtype=float, device=self.device)
         self._foam_lanes = _lane_view(self.foam, lanes, lane)
         self.unresolved_slope_variance = _slope_variance_table(ocean, self.patch_sizes, n)
+        self.unresolved_slope_covariance = _slope_covariance_table(ocean, self.patch_sizes, n)
 
     def _table(self, host: np.ndarray, dtype=np.float32) -> wp.array:
         """A device table (.., m) -> (.., m / lanes) lane vectors."""
@@ -715,7 +772,8 @@ class OceanSimulation:
             self._foam_history(t)
         return OceanFrame(time=t, patch_sizes=self.patch_sizes, fields=self.fields,
                           foam=self.foam,
-                          unresolved_slope_variance=self.unresolved_slope_variance)
+                          unresolved_slope_variance=self.unresolved_slope_variance,
+                          unresolved_slope_covariance=self.unresolved_slope_covariance)
 
     # ------------------------------------------------------------------ debugging
 

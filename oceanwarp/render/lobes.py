@@ -1,0 +1,404 @@
+"""The sky and the sun through the rough sea surface: pre-integrated Beckmann lobes.
+
+The sea's slopes finer than the shading normal are Gaussian (Cox and Munk 1954), so the
+interface is a Beckmann microfacet lobe with the spectrum's own slope covariance
+(`brdf.beckmann_specular`; Bruneton, Neyret, Holzschuch 2010). What it reflects of the
+sky is the lobe integral
+
+    L_r(v) = int L_sky(l) D(h) G2(v, l) F(v.h) / (4 n.v) dl,
+
+not one sky sample in the mirror direction. Per sky (once per `Renderer`) two tables are
+built by Warp kernels, for a mean normal that is up and an isotropic lobe of Beckmann
+roughness alpha (per-axis slope variance alpha^2 / 2):
+
+- ``albedo[level, j]``: the directional albedo A(mu, alpha) = int f cos(l) dl with the
+  exact dielectric Fresnel and height-correlated Smith masking (Beckmann's erf Lambda),
+  what the lobe reflects; 1 - A is what the shading sends into the water (the light
+  that masking takes from the reflection hits the next wave and is counted as entering
+  it). mu = n.v on a grid uniform in sqrt(mu) (`ALBEDO_MU` entries), alpha on
+  `LOBE_LEVELS` levels uniform in sqrt(alpha) up to `ALPHA_MAX`.
+- ``sky[level, j, i]``: the lobe-mean sky radiance L_r / A for the reflection direction
+  r of the hemi-octahedral texel (i, j) (the view v = r mirrored about the up normal),
+  the sky weighted by D G2 F over the lobe, including its view-dependent shape: toward
+  grazing the lobe leans up and the part reflected below the horizon is masked.
+
+Shading (`reflected_sky`): alpha along the view, alpha_v = sqrt(2 u^T Sigma u) with u the
+view's azimuth in the slope frame (what masks and widens the lobe in the plane of
+incidence; `brdf.slope_variance_along`); then L_r = A(n.v, alpha_v) x sky(r, alpha_v),
+r the mirror direction of v about the filtered normal n. This is the split of Karis 2013
+with both factors exact for the up normal; a tilted n keeps the exact A of its n.v and
+reads the lobe mean around its own mirror direction. A mirror direction below the
+horizon sees the sea: its radiance there is taken as the sky it reflects at the mirrored
+elevation, F(|r.y|) sky(mirrored r, alpha_v) with the flat mean sea's Fresnel (exact for a
+flat sea, and 1 at the horizon, so no seam there; the rough lobe's own albedo
+A(|r.y|, alpha_v) instead drew dark streaks where filtered normals dip r just below the
+horizon), the far sea's body (dark) left out.
+
+The sun (`glitter`): the anisotropic Beckmann lobe with the sun disk's per-axis slope
+variance r_sun^2 / 16 added, times n.l and the sun's irradiance: the glitter radiance
+E F p(zx, zz) G2 / (4 cos(theta_v) cos^4(beta)) of Cox and Munk.
+
+Quadrature of the build: the slope plane of the isotropic Gaussian, stratified midpoints
+in (1 - exp(-r^2 / 2 sigma^2), azimuth) (`BUILD_SAMPLES` per axis; `ALBEDO_SAMPLES` for
+the albedo). tests/test_lobe.py holds both tables to brute-force Monte Carlo and to
+scipy quadrature of the same BRDF.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import warp as wp
+
+from oceanwarp.render import brdf
+from oceanwarp.render.environment import sky_lookup, sky_table_direction
+
+wp.set_module_options({"enable_backward": False})
+
+LOBE_TABLE = 48
+"""Texels per side of the hemi-octahedral lobe-mean sky table."""
+LOBE_LEVELS = 16
+"""Roughness levels of both tables (level 0 is the mirror)."""
+ALBEDO_MU = 64
+"""Entries in n.v of the albedo table."""
+ALPHA_MAX = 1.0
+"""Beckmann roughness of the last level [1] (per-axis slope variance 0.5; Cox and Munk's
+sea at 25 m/s has about 0.065); rougher lobes read the last level."""
+BUILD_SAMPLES = 12
+"""Stratified slope samples per axis of each sky-table texel (144 per texel)."""
+ALBEDO_SAMPLES = 48
+"""... and of each albedo entry (2304)."""
+MU_MIN = wp.constant(1.0e-3)
+"""Smallest n.v the tables are built for (the grazing end of the albedo table) [1]."""
+
+
+@wp.struct
+class LobeTables:
+    """The pre-integrated tables the shading reads (built by `build_lobe_tables`)."""
+
+    sky: wp.array3d(dtype=wp.vec3)
+    """[level, j, i] lobe-mean sky radiance for the hemi-octahedral reflection texel."""
+    albedo: wp.array2d(dtype=float)
+    """[level, j] directional albedo at mu_j = (j / (ALBEDO_MU - 1))^2."""
+    alpha_max: float
+    """Beckmann roughness of the last level [1]."""
+
+
+# ----------------------------------------------------------------------------- device
+
+
+@wp.func
+def level_alpha(level: int, levels: int, alpha_max: float) -> float:
+    """Beckmann roughness of a table level: alpha_max (level / (levels - 1))^2."""
+    x = float(level) / float(levels - 1)
+    return alpha_max * x * x
+
+
+@wp.func
+def albedo_mu(j: int, count: int) -> float:
+    """n.v of albedo entry j: (j / (count - 1))^2, at least MU_MIN."""
+    x = float(j) / float(count - 1)
+    return wp.max(x * x, MU_MIN)
+
+
+@wp.func
+def _level_coord(lt: LobeTables, alpha: float, levels: int):
+    """(lower level, weight of the upper) of ``alpha`` between the table's levels."""
+    x = wp.sqrt(wp.clamp(alpha / lt.alpha_max, 0.0, 1.0)) * float(levels - 1)
+    i0 = wp.min(int(x), levels - 2)
+    return i0, x - float(i0)
+
+
+@wp.func
+def rough_albedo(lt: LobeTables, mu: float, alpha: float) -> float:
+    """Directional albedo A(mu, alpha) of the rough water surface (bilinear)."""
+    levels = lt.albedo.shape[0]
+    m = lt.albedo.shape[1]
+    i0, fa = _level_coord(lt, alpha, levels)
+    x = wp.sqrt(wp.clamp(mu, 0.0, 1.0)) * float(m - 1)
+    j0 = wp.min(int(x), m - 2)
+    fm = x - float(j0)
+    a0 = wp.lerp(lt.albedo[i0, j0], lt.albedo[i0, j0 + 1], fm)
+    a1 = wp.lerp(lt.albedo[i0 + 1, j0], lt.albedo[i0 + 1, j0 + 1], fm)
+    return wp.lerp(a0, a1, fa)
+
+
+@wp.func
+def _table_texel(m: int, d: wp.vec3):
+    """Continuous hemi-octahedral coordinates (x, y) in [0, m - 1] of direction ``d``."""
+    s = wp.abs(d[0]) + wp.abs(d[1]) + wp.abs(d[2])
+    px = d[0] / s
+    pz = d[2] / s
+    scale = 0.5 * float(m - 1)
+    x = wp.clamp((px + pz + 1.0) * scale, 0.0, float(m - 1))
+    y = wp.clamp((px - pz + 1.0) * scale, 0.0, float(m - 1))
+    return x, y
+
+
+@wp.func
+def _bilinear_level(sky: wp.array3d(dtype=wp.vec3), level: int, x: float, y: float):
+    m = sky.shape[1]
+    i0 = wp.min(int(x), m - 2)
+    j0 = wp.min(int(y), m - 2)
+    fx = x - float(i0)
+    fy = y - float(j0)
+    top = wp.lerp(sky[level, j0, i0], sky[level, j0, i0 + 1], fx)
+    bottom = wp.lerp(sky[level, j0 + 1, i0], sky[level, j0 + 1, i0 + 1], fx)
+    return wp.lerp(top, bottom, fy)
+
+
+@wp.func
+def rough_sky(lt: LobeTables, r: wp.vec3, alpha: float):
+    """Lobe-mean sky radiance around the reflection direction ``r`` (y >= 0) for a lobe
+    of Beckmann roughness ``alpha`` (trilinear in the table)."""
+    levels = lt.sky.shape[0]
+    i0, fa = _level_coord(lt, alpha, levels)
+    x, y = _table_texel(lt.sky.shape[1], r)
+    c0 = _bilinear_level(lt.sky, i0, x, y)
+    c1 = _bilinear_level(lt.sky, i0 + 1, x, y)
+    return wp.lerp(c0, c1, fa)
+
+
+@wp.func
+def view_alpha(n: wp.vec3, v: wp.vec3, slope_cov: wp.vec3) -> float:
+    """Beckmann roughness of the lobe in the plane of incidence: sqrt(2 u^T Sigma u),
+    u the azimuth of ``v`` in the slope frame of ``n``."""
+    tx, tz = brdf.slope_frame(n)
+    vs = brdf.to_slope_frame(v, n, tx, tz)
+    return wp.sqrt(2.0 * wp.max(brdf.slope_variance_along(vs, slope_cov), 0.0))
+
+
+@wp.func
+def reflected_sky(lt: LobeTables, n: wp.vec3, v: wp.vec3, slope_cov: wp.vec3, eta: float):
+    """(reflected sky radiance, directional albedo) of the rough surface of mean normal
+    ``n`` seen from ``v`` with slope covariance ``slope_cov``, water of relative IOR
+    ``eta`` (module docstring)."""
+    alpha = view_alpha(n, v, slope_cov)
+    nv = wp.dot(n, v)
+    albedo = rough_albedo(lt, nv, alpha)
+    r = brdf.reflect(v, n)
+    env = wp.vec3(0.0)
+    if r[1] >= 0.0:
+        env = rough_sky(lt, r, alpha)
+    else:
+        # The mirror direction sees the sea, which reflects the sky at the mirrored
+        # elevation: the flat mean sea's Fresnel there (1 at the horizon, so no seam).
+        up = wp.vec3(r[0], -r[1], r[2])
+        env = rough_sky(lt, up, alpha) * brdf.fresnel_dielectric(-r[1], eta)
+    return env * albedo, albedo
+
+
+@wp.func
+def glitter(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3, sun_sigma2: float,
+            eta: float) -> float:
+    """The sun's glitter per unit sun irradiance: the anisotropic Beckmann reflection
+    f (n.l) with the sun disk's per-axis slope variance ``sun_sigma2`` added."""
+    cov = slope_cov + wp.vec3(sun_sigma2, sun_sigma2, 0.0)
+    return brdf.dielectric_beckmann_specular(n, v, l, cov, eta) * wp.max(wp.dot(n, l), 0.0)
+
+
+@wp.func
+def _lobe_sample(a: int, b: int, m: int, sigma: float):
+    """Stratified midpoint (a, b) of m x m of the isotropic Gaussian slopes of per-axis
+    deviation sigma: the unit microfacet normal and its cosine."""
+    u1 = (float(a) + 0.5) / float(m)
+    u2 = (float(b) + 0.5) / float(m)
+    rad = sigma * wp.sqrt(-2.0 * wp.log(1.0 - u1))
+    phi = 2.0 * wp.pi * u2
+    h = wp.vec3(-rad * wp.cos(phi), 1.0, -rad * wp.sin(phi))
+    inv = 1.0 / wp.length(h)
+    return h * inv, inv
+
+
+@wp.func
+def _lobe_weight(v: wp.vec3, mu: float, h: wp.vec3, cos_h: float, alpha: float, eta: float):
+    """(weight, l) of one slope sample: F G2 (v.h) / (mu cos_h), the slope density being
+    the sampling density (D dw_h = p(z) dz / cos_h); 0 where l leaves downward."""
+    vh = wp.dot(v, h)
+    l = 2.0 * vh * h - v
+    if vh <= 0.0 or l[1] <= 0.0:
+        return 0.0, l
+    g2 = brdf.beckmann_g2_height_correlated(mu, l[1], alpha)
+    f = brdf.fresnel_dielectric(vh, eta)
+    return f * g2 * vh / (mu * cos_h), l
+
+
+@wp.kernel
+def rough_albedo_table(eta: float, alpha_max: float, samples: int,
+                       albedo: wp.array2d(dtype=float)):
+    """Fill ``albedo[level, j]`` (module docstring)."""
+    level, j = wp.tid()
+    levels = albedo.shape[0]
+    mu = albedo_mu(j, albedo.shape[1])
+    alpha = level_alpha(level, levels, alpha_max)
+    if level == 0:
+        albedo[level, j] = brdf.fresnel_dielectric(mu, eta)
+        return
+    v = wp.vec3(wp.sqrt(1.0 - mu * mu), mu, 0.0)
+    sigma = alpha * 0.70710678
+    acc = wp.float32(0.0)
+    for a in range(samples):
+        for b in range(samples):
+            h, cos_h = _lobe_sample(a, b, samples, sigma)
+            w, _l = _lobe_weight(v, mu, h, cos_h, alpha, eta)
+            acc += w
+    albedo[level, j] = acc / float(samples * samples)
+
+
+@wp.kernel
+def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), eta: float, alpha_max: float,
+                    samples: int, level0: int, out: wp.array3d(dtype=wp.vec3)):
+    """Fill ``out[level0 + k, j, i]`` with the lobe-mean sky radiance (module docstring)."""
+    k, j, i = wp.tid()
+    level = level0 + k
+    levels = out.shape[0]
+    m = out.shape[1]
+    r = sky_table_direction(2.0 * float(i) / float(m - 1) - 1.0,
+                            2.0 * float(j) / float(m - 1) - 1.0)
+    if level == 0:
+        out[level, j, i] = sky_lookup(sky_table, r)
+        return
+    alpha = level_alpha(level, levels, alpha_max)
+    mu = wp.max(r[1], MU_MIN)
+    v = wp.normalize(wp.vec3(-r[0], mu, -r[2]))
+    mu = v[1]
+    sigma = alpha * 0.70710678
+    acc = wp.vec3(0.0)
+    wsum = wp.float32(0.0)
+    for a in range(samples):
+        for b in range(samples):
+            h, cos_h = _lobe_sample(a, b, samples, sigma)
+            w, l = _lobe_weight(v, mu, h, cos_h, alpha, eta)
+            if w > 0.0:
+                acc += sky_lookup(sky_table, l) * w
+                wsum += w
+    if wsum > 0.0:
+        out[level, j, i] = acc / wsum
+    else:
+        out[level, j, i] = sky_lookup(sky_table, r)
+
+
+@wp.kernel
+def _reflected_sky_kernel(lt: LobeTables, n: wp.array(dtype=wp.vec3),
+                          v: wp.array(dtype=wp.vec3), cov: wp.array(dtype=wp.vec3),
+                          eta: float, env: wp.array(dtype=wp.vec3), albedo: wp.array(dtype=float)):
+    t = wp.tid()
+    e, a = reflected_sky(lt, n[t], v[t], cov[t], eta)
+    env[t] = e
+    albedo[t] = a
+
+
+@wp.kernel
+def _lookup_kernel(lt: LobeTables, mu: wp.array(dtype=float), alpha: wp.array(dtype=float),
+                   r: wp.array(dtype=wp.vec3), albedo: wp.array(dtype=float),
+                   sky: wp.array(dtype=wp.vec3)):
+    t = wp.tid()
+    albedo[t] = rough_albedo(lt, mu[t], alpha[t])
+    sky[t] = rough_sky(lt, r[t], alpha[t])
+
+
+@wp.kernel
+def _glitter_kernel(n: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+                    l: wp.array(dtype=wp.vec3), cov: wp.array(dtype=wp.vec3),
+                    sun_sigma2: float, eta: float, out: wp.array(dtype=float)):
+    t = wp.tid()
+    out[t] = glitter(n[t], v[t], l[t], cov[t], sun_sigma2, eta)
+
+
+# ----------------------------------------------------------------------------- host
+
+
+def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
+                      size: int = LOBE_TABLE, levels: int = LOBE_LEVELS,
+                      mu_count: int = ALBEDO_MU, alpha_max: float = ALPHA_MAX,
+                      samples: int = BUILD_SAMPLES, albedo_samples: int = ALBEDO_SAMPLES,
+                      threads: int = 1) -> LobeTables:
+    """The `LobeTables` of the hemi-octahedral sky radiance table ``sky_table`` (no sun
+    disk; `environment.Environment.table`) for water of relative IOR ``eta``. On the
+    CPU the levels are split over ``threads`` launches run concurrently (the tables do
+    not depend on it)."""
+    from oceanwarp.util import parallel
+
+    device = wp.get_device(device)
+    lt = LobeTables()
+    lt.alpha_max = float(alpha_max)
+    lt.albedo = wp.empty((levels, mu_count), dtype=float, device=device)
+    lt.sky = wp.empty((levels, size, size), dtype=wp.vec3, device=device)
+    wp.launch(rough_albedo_table, dim=(levels, mu_count),
+              inputs=[float(eta), float(alpha_max), int(albedo_samples), lt.albedo],
+              device=device)
+    parts = 1 if device.is_cuda else max(1, min(int(threads), levels))
+    bounds = np.linspace(0, levels, parts + 1).round().astype(int)
+
+    def part(lo: int, hi: int) -> None:
+        if hi > lo:
+            wp.launch(rough_sky_table, dim=(hi - lo, size, size),
+                      inputs=[sky_table, float(eta), float(alpha_max), int(samples), lo,
+                              lt.sky], device=device)
+
+    parallel.run_all([lambda lo=int(a), hi=int(b): part(lo, hi)
+                      for a, b in zip(bounds[:-1], bounds[1:], strict=True)], "lobes")
+    return lt
+
+
+def _vec(a) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float32).reshape(-1, 3))
+
+
+def reflected_sky_np(lt: LobeTables, n, v, slope_cov, eta: float, device="cpu"):
+    """`reflected_sky` elementwise: (env (..., 3), albedo (...)) for broadcast inputs."""
+    n, v, c = np.broadcast_arrays(*(np.asarray(x, dtype=np.float32) for x in (n, v, slope_cov)))
+    shape = n.shape[:-1]
+    count = int(np.prod(shape))
+    env = wp.empty(count, dtype=wp.vec3, device=device)
+    alb = wp.empty(count, dtype=float, device=device)
+    args = [wp.array(_vec(x), dtype=wp.vec3, device=device) for x in (n, v, c)]
+    if count:
+        wp.launch(_reflected_sky_kernel, dim=count, inputs=[lt, *args, float(eta), env, alb],
+                  device=device)
+    return env.numpy().reshape(*shape, 3), alb.numpy().reshape(shape)
+
+
+def lookup_np(lt: LobeTables, mu, alpha, r, device="cpu"):
+    """(`rough_albedo`(mu, alpha), `rough_sky`(r, alpha)) elementwise."""
+    mu, alpha = np.broadcast_arrays(np.asarray(mu, np.float32), np.asarray(alpha, np.float32))
+    shape = mu.shape
+    r = np.broadcast_to(np.asarray(r, np.float32), (*shape, 3))
+    count = int(np.prod(shape))
+    alb = wp.empty(count, dtype=float, device=device)
+    sky = wp.empty(count, dtype=wp.vec3, device=device)
+    if count:
+        wp.launch(_lookup_kernel, dim=count,
+                  inputs=[lt, wp.array(mu.reshape(-1).copy(), dtype=float, device=device),
+                          wp.array(alpha.reshape(-1).copy(), dtype=float, device=device),
+                          wp.array(_vec(r), dtype=wp.vec3, device=device), alb, sky],
+                  device=device)
+    return alb.numpy().reshape(shape), sky.numpy().reshape(*shape, 3)
+
+
+def glitter_np(n, v, l, slope_cov, sun_sigma2: float, eta: float, device="cpu") -> np.ndarray:
+    """`glitter` elementwise (per unit sun irradiance)."""
+    n, v, l, c = np.broadcast_arrays(*(np.asarray(x, dtype=np.float32)
+                                       for x in (n, v, l, slope_cov)))
+    shape = n.shape[:-1]
+    count = int(np.prod(shape))
+    out = wp.empty(count, dtype=float, device=device)
+    if count:
+        wp.launch(_glitter_kernel, dim=count,
+                  inputs=[*(wp.array(_vec(x), dtype=wp.vec3, device=device)
+                            for x in (n, v, l, c)), float(sun_sigma2), float(eta), out],
+                  device=device)
+    return out.numpy().reshape(shape)
+
+
+def sun_slope_variance(angular_radius: float) -> float:
+    """Per-axis slope variance that the sun disk of angular radius [rad] adds to the
+    lobe: tan(r)^2 / 16 (a uniform disk has per-axis variance r^2 / 4 in direction; the
+    half vector, hence the facet slope, moves half as far)."""
+    return math.tan(angular_radius) ** 2 / 16.0
+
+
+__all__ = ["ALPHA_MAX", "LOBE_LEVELS", "LOBE_TABLE", "LobeTables", "build_lobe_tables",
+           "glitter", "glitter_np", "lookup_np", "reflected_sky", "reflected_sky_np",
+           "rough_albedo", "rough_sky", "sun_slope_variance", "view_alpha"]
