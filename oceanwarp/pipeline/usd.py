@@ -287,7 +287,8 @@ def usd_latlong(env, width: int, height: int) -> np.ndarray:
     azimuth grows to the right. `Environment.latlong` starts at its own column-0
     azimuth (`hdri_metadata`), so the image is rolled by a whole number of columns."""
     image = env.latlong(width, height, include_sun=False)
-    az0 = float(env.hdri_metadata()["oceanwarp:column0_azimuth_deg"])
+    meta = {k.split(":", 1)[-1]: v for k, v in env.hdri_metadata().items()}
+    az0 = float(meta["column0_azimuth_deg"])
     shift = (-90.0 - az0) / 360.0 * width
     if abs(shift - round(shift)) > 1e-6:
         raise ValueError(f"HDRI width {width}: cannot roll the sky by {shift:g} columns")
@@ -314,6 +315,7 @@ def build_shot(cfg, frames: list[int], options: ExportOptions, device: str = "cp
     from oceanwarp.render.camera import camera_pose
     from oceanwarp.render.environment import Environment
     from oceanwarp.render.scene import place_objects
+    from oceanwarp.render.sky import SOLAR_ILLUMINANCE_LUX
 
     basis = np.asarray(grid.Z_UP if options.up_axis == "Z" else grid.Y_UP, dtype=np.float64)
     r = cfg.render
@@ -343,10 +345,10 @@ def build_shot(cfg, frames: list[int], options: ExportOptions, device: str = "cp
     color = tuple(float(c) for c in (e_sun / lum if lum > 0 else np.ones(3)))
     width, height = options.hdri_size
     hdri = usd_latlong(env, width, height)
-    meta = dict(env.hdri_metadata())
-    meta.update({"oceanwarp:layout": "OpenEXR latlong as USD DomeLight reads it: column 0 "
-                 "left edge toward -Z (azimuth -90 deg), centre +Z, row 0 zenith (+Y)",
-                 "oceanwarp:column0_azimuth_deg": -90.0})
+    meta = {k.split(":", 1)[-1]: v for k, v in env.hdri_metadata().items()}
+    meta.update({"layout": "OpenEXR latlong as USD's DomeLight reads it: column 0's left "
+                 "edge toward -Z (azimuth -90 deg), the centre toward +Z, row 0 the zenith",
+                 "column0_azimuth_deg": -90.0, "column0_direction": [0.0, 0.0, -1.0]})
 
     placed = place_objects(list(cfg.scene.objects), None)
     objects = []
@@ -370,7 +372,7 @@ def build_shot(cfg, frames: list[int], options: ExportOptions, device: str = "cp
         "water_roughness": float(cfg.water.roughness),
         "water_absorption": absorption,
         "water_scattering": scattering,
-        "units_lux": float(meta.get("oceanwarp:e0_lux", 128000.0)),
+        "units_lux": SOLAR_ILLUMINANCE_LUX,
     }
     return Shot(camera=camera, resolution=(int(r.width), int(r.height)),
                 sun_matrix=sun_matrix, sun_angle=float(cfg.sun.angular_diameter),
