@@ -134,3 +134,68 @@ def test_blender_imports_the_animated_mesh(blender, exports, name, tmp_path):
     # Blender's world is Z up in every case: the waves' heights are along world z.
     w = pos[f"world_{FRAMES[0]}"]
     assert np.ptp(w[:, 2]) < 0.5 * np.ptp(w[:, 1])
+
+
+IMPORTER_REPORT = r"""
+import bpy, json, math, sys
+bpy.ops.wm.read_factory_settings(use_empty=True)
+scene = bpy.context.scene
+scene.world = bpy.data.worlds.new("World")
+bpy.ops.wm.usd_import(filepath=sys.argv[1])
+out = {"cameras": [], "suns": [], "meshes": sorted(o.name for o in scene.objects
+                                                    if o.type == "MESH")}
+for o in scene.objects:
+    if o.type == "CAMERA":
+        out["cameras"].append({"name": o.name, "lens": o.data.lens,
+                               "sensor_width": o.data.sensor_width,
+                               "sensor_height": o.data.sensor_height,
+                               "matrix": [list(r) for r in o.matrix_world]})
+    if o.type == "LIGHT" and o.data.type == "SUN":
+        out["suns"].append({"direction": list(-o.matrix_world.col[2].xyz),
+                            "energy": o.data.energy, "angle": o.data.angle})
+images = []
+if scene.world and scene.world.use_nodes:
+    images = [n.image.filepath for n in scene.world.node_tree.nodes
+              if n.type == "TEX_ENVIRONMENT" and n.image is not None]
+out["world_images"] = images
+sys.stdout.write("\n" + json.dumps(out) + "\n")
+"""
+
+
+@pytest.mark.parametrize("up", ["Y", "Z"])
+def test_blender_importer_reads_the_shot(blender, tmp_path, up):
+    """Blender's own importer (no completion script) finds the camera with the config's
+    field of view and pose, the sun lamp toward the sun, the dome as a world texture of
+    the HDRI beside the stage, and the meshes."""
+    import math
+
+    from oceanwarp import config
+    from oceanwarp.render.environment import Environment
+
+    cfg_path = tmp_path / "shot.yaml"
+    cfg_path.write_text(SMALL + "render: {width: 320, height: 180}\n"
+                        "scene:\n  objects:\n    - {shape: sphere, position: [0, 0, -20]}\n")
+    path = tmp_path / "shot.usdc"
+    assert cli.main(["export-usd", str(cfg_path), "-o", str(path), "--frames", "2",
+                     "--shot", "--grid", "camera", "--pixels-per-vertex", "6",
+                     "--hdri-width", "64", "--up-axis", up, "--threads", "1", "-q"]) == 0
+    r = subprocess.run([str(blender), "-c", IMPORTER_REPORT, str(path)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    report = json.loads(r.stdout.strip().splitlines()[-1])
+    (cam,) = report["cameras"]
+    # Blender's horizontal sensor fit with the stage's apertures: the config's vertical fov
+    vfov = 2 * math.degrees(math.atan(cam["sensor_width"] * 180 / 320 / (2 * cam["lens"])))
+    assert vfov == pytest.approx(50.0, abs=1e-3)
+    # Blender is Z up whatever the stage's axis, (x, y, z) -> (x, -z, y): the eye 6 m up,
+    # looking toward the config's -z, Blender's +y, and a little down
+    m = np.array(cam["matrix"])
+    np.testing.assert_allclose(m[:3, 3], [0.0, 0.0, 6.0], atol=1e-5)
+    look = -m[:3, 2]
+    assert look[1] > 0.99 and look[2] < 0 and abs(look[0]) < 1e-5
+    (sun,) = report["suns"]
+    env = Environment.from_config(config.load(cfg_path))
+    d = env.sun_dir  # simulation Y up -> Blender Z up: (x, -z, y)
+    np.testing.assert_allclose(sun["direction"], -np.array([d[0], -d[2], d[1]]), atol=1e-5)
+    assert [Path(p).name for p in report["world_images"]] == ["shot.sky.exr"]
+    assert {"OceanSurface", "Object0_sphere"} <= set(report["meshes"])
