@@ -376,6 +376,30 @@ def test_velocities_follow_the_points(tmp_path):
     np.testing.assert_allclose(v1[near], central[near], atol=0.05)
 
 
+def test_clips_and_workers_give_the_single_files_shot(shots, tmp_path):
+    """The shot in value clips (the mesh in clip layers, the shot in the root layer) and
+    sampled by two worker processes composes to the same stage as the single file."""
+    cfg_path, single, _ = shots["y"]
+    out = tmp_path / "clips" / "shot.usd"
+    assert cli.main(["export-usd", str(cfg_path), "-o", str(out), "--frames", "0:1",
+                     "--shot", "--grid", "camera", "--hdri-width", "256", "--clips",
+                     "--workers", "2", "-q"]) == 0
+    a, b = load(single), load(out)
+    for f in (0, 1):
+        for path, attr in ((usd.MESH_PATH, "points"), (usd.MESH_PATH, "primvars:roughness"),
+                           (usd.MESH_PATH, "primvars:jacobian"), (usd.MESH_PATH, "velocities")):
+            np.testing.assert_array_equal(
+                np.array(b.GetPrimAtPath(path).GetAttribute(attr).Get(f)),
+                np.array(a.GetPrimAtPath(path).GetAttribute(attr).Get(f)))
+        for path in (usd.CAMERA_PATH, f"{usd.OBJECTS_PATH}/Object0_sphere", usd.SUN_PATH):
+            ma = UsdGeom.Xformable(a.GetPrimAtPath(path)).ComputeLocalToWorldTransform(f)
+            mb = UsdGeom.Xformable(b.GetPrimAtPath(path)).ComputeLocalToWorldTransform(f)
+            assert ma == mb, path
+    img_a, _ = read_image(single.parent / "shot.sky.exr")
+    img_b, _ = read_image(out.parent / "shot.sky.exr")
+    np.testing.assert_array_equal(img_a, img_b)
+
+
 # ----------------------------------------------------------------------------- bad input
 
 
@@ -387,6 +411,7 @@ def test_velocities_follow_the_points(tmp_path):
     ([], SHOT.replace("look_at: [0.0, 2.5, -100.0]", "look_at: [0.0, -100, -1.0]"),
      "sees the point straight below it"),
     (["--extent", "10", "10"], SHOT, "--extent applies to the uniform grid"),
+    (["--lod", "uniform"], SHOT, "--lod uniform contradicts --grid camera"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, args, text, message):
     cfg = tmp_path / "bad.yaml"

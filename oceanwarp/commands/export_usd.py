@@ -113,6 +113,8 @@ def run(args, console: common.Console) -> int:
     lod = "camera" if args.grid == "camera" or args.lod == "camera" else "uniform"
     if args.lod == "uniform" and args.grid == "camera":
         raise common.CommandError("--lod uniform contradicts --grid camera")
+    if args.lod == "camera" and isinstance(args.grid, int):
+        raise common.CommandError(f"--lod camera contradicts --grid {args.grid}")
     if lod == "camera" and args.extent:
         raise common.CommandError("--extent applies to the uniform grid, not --grid camera")
     if not (args.pixels_per_vertex > 0 and args.pixels_per_vertex < float("inf")):
