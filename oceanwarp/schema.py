@@ -433,6 +433,15 @@ class Filter(StrEnum):
     gaussian = "gaussian"
 
 
+class Integrator(StrEnum):
+    """Light transport of a render (`render.integrator`): the shading approximations of
+    `oceanwarp.render.renderer`, or the Monte Carlo path tracer of
+    `oceanwarp.render.reference` that they are held to."""
+
+    fast = "fast"
+    reference = "reference"
+
+
 class RenderPass(StrEnum):
     """EXR layers written beside the beauty (`render.passes`; channels in
     `oceanwarp.render.passes.PASSES`). The light passes sum to the beauty."""
@@ -548,6 +557,19 @@ class Render(Strict):
     normal_filter: StrictFloat = F(
         1.0, "Growth of the shading normal footprint with distance [1].", ge=0.0, le=100.0
     )
+    integrator: Integrator = F(
+        Integrator.fast, "Light transport: fast (the shading approximations) or reference "
+        "(the unbiased Monte Carlo path tracer, render/reference.py; beauty only, slow; "
+        "README, Reference integrator).")
+    reference_samples: StrictInt = F(
+        64, "Paths per pixel of the reference integrator (replaces render.samples there) [1].",
+        ge=1, le=1_000_000)
+    reference_bounces: StrictInt = F(
+        16, "Most scattering events (interface, volume, seabed, foam, object) of one "
+        "reference path; Russian roulette ends most paths earlier [1].", ge=1, le=1024)
+    reference_seed: StrictInt = F(
+        0, "Seed of the reference integrator's random numbers [1]: the same seed gives "
+        "the same image.", ge=0, le=2**31 - 1)
     passes: list[RenderPass] = F(
         [], "EXR layers beside the beauty [names]: light passes sky, reflection, specular, "
         "transmission, foam, objects, fog (they sum to the beauty) and data passes depth, "
@@ -568,6 +590,14 @@ class Render(Strict):
         twice = sorted({p.value for p in v if v.count(p) > 1})
         if twice:
             raise ValueError(f"listed more than once: {', '.join(twice)}")
+        return v
+
+    @field_validator("passes")
+    @classmethod
+    def _passes_fast_only(cls, v: list, info) -> list:
+        if v and info.data.get("integrator") == Integrator.reference:
+            raise ValueError("render passes need render.integrator: fast (the reference "
+                             "integrator renders the beauty only)")
         return v
 
 

@@ -107,6 +107,8 @@ class FrameRenderer:
             kind = Renderer
             if cfg.render.passes:  # the same beauty, and its passes (render/passes.py)
                 from oceanwarp.render.passes import PassRenderer as kind
+            if cfg.render.integrator == "reference":  # path-traced (render/reference.py)
+                from oceanwarp.render.reference import ReferenceRenderer as kind
             self.renderer = kind(cfg, device=device, threads=threads)
         self.hash = config_hash(cfg)
         self._warm = False
