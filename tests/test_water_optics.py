@@ -194,9 +194,15 @@ def test_rendered_body_is_the_deep_reflectance_and_below_one_minus_fresnel():
     # (F at 45 degrees spans the pixels' 10 degree view).
     rrs = optics.water_body_rrs_rgb(Water(chlorophyll=0.05))
     f_sun = brdf.fresnel_dielectric_np(np.array([mu]), np.array([1.333]))[0]
-    from oceanwarp.render.renderer import _fresnel_albedo
+    from oceanwarp.render.renderer import _fresnel_albedo, _refracted_sky_cosine
 
-    e_below = sun * mu * (1.0 - f_sun) + sky * (1.0 - _fresnel_albedo(1.333))
+    # The path-length factors (mu_i + 1) / (mu_i + mu_v) of `renderer._body`.
+    mu_v = math.sqrt(1.0 - 0.5 / 1.333**2)
+    mu_s = math.sqrt(1.0 - (1.0 - mu * mu) / 1.333**2)
+    mu_k = _refracted_sky_cosine(1.333)
+    assert 0.8 < mu_k < 0.9
+    e_below = (sun * mu * (1.0 - f_sun) * (mu_s + 1.0) / (mu_s + mu_v)
+               + sky * (1.0 - _fresnel_albedo(1.333)) * (mu_k + 1.0) / (mu_k + mu_v))
     expected = rrs * e_below * (1.0 - f_view) / 1.333**2
     np.testing.assert_allclose(body.mean(axis=0), expected, rtol=0.02)
     assert np.all(body[:, 2] > body[:, 1]) and np.all(body[:, 1] > body[:, 0])
@@ -222,3 +228,89 @@ def test_seabed_blend_limits():
     e_below = sun * mu * (1.0 - f_sun) + sky * (1.0 - _fresnel_albedo(1.333))
     np.testing.assert_allclose(bed.mean(axis=0), np.array(albedo) * e_below / math.pi
                                * (1.0 - f_view), rtol=0.02)
+
+
+# ----------------------------------------------------------------------------- Monte Carlo
+
+def _mc_upwelling(a, b, f_mol, g, mu_sun, bins, photons, seed):
+    """An independent Monte Carlo of the semi-infinite medium under a flat surface:
+    L_u(0-) / E_d(0-) [1/sr] averaged over upward cosine bins, the sun's beam entering at
+    cosine ``mu_sun``. Scattering: the molecular 1 + 0.835 cos^2 phase (by rejection) with
+    probability ``f_mol``, else Henyey-Greenstein g; absorption as weight; light reaching
+    the surface from below is tallied, then its Fresnel part reflected back down."""
+    rng = np.random.default_rng(seed)
+    c = a + b
+    d = np.tile([math.sqrt(1.0 - mu_sun**2), 0.0, mu_sun], (photons, 1))  # z down
+    z = np.zeros(photons)
+    w = np.ones(photons)
+    tally = np.zeros(len(bins) - 1)
+    from oceanwarp.render import brdf
+
+    while True:
+        k = np.nonzero(w > 0.0)[0]
+        if k.size == 0:
+            break
+        zn = z[k] - np.log(rng.uniform(size=k.size)) / c * d[k, 2]
+        up = zn < 0.0
+        ku = k[up]
+        mu = -d[ku, 2]
+        tally += np.histogram(mu, bins=bins, weights=w[ku])[0]
+        # Leaving water: Fresnel from the inside (total internal reflection past 48.6 deg).
+        sin_t = 1.333 * np.sqrt(1.0 - mu**2)
+        f = np.where(sin_t >= 1.0, 1.0, brdf.fresnel_dielectric_np(
+            np.sqrt(np.clip(1.0 - sin_t**2, 0.0, 1.0)), np.full(mu.size, 1.333)))
+        w[ku] *= f
+        d[ku, 2] = -d[ku, 2]
+        z[ku] = 0.0
+        ks = k[~up]
+        z[ks] = zn[~up]
+        w[ks] *= b / c
+        m = ks.size
+        mol = rng.uniform(size=m) < f_mol
+        cos_t = np.empty(m)
+        xi = rng.uniform(size=(~mol).sum())
+        s = (1.0 - g * g) / (1.0 - g + 2.0 * g * xi)
+        cos_t[~mol] = (1.0 + g * g - s * s) / (2.0 * g)
+        todo = np.nonzero(mol)[0]
+        while todo.size:
+            x = rng.uniform(-1.0, 1.0, todo.size)
+            ok = rng.uniform(0.0, 1.835, todo.size) < 1.0 + 0.835 * x * x
+            cos_t[todo[ok]] = x[ok]
+            todo = todo[~ok]
+        dk = d[ks]
+        ref = np.where(np.abs(dk[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+        u = np.cross(dk, ref)
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        v = np.cross(dk, u)
+        phi = rng.uniform(0.0, 2.0 * math.pi, m)
+        sin_s = np.sqrt(np.clip(1.0 - cos_t**2, 0.0, 1.0))
+        d[ks] = (dk * cos_t[:, None] + u * (sin_s * np.cos(phi))[:, None]
+                 + v * (sin_s * np.sin(phi))[:, None])
+        low = (w > 0.0) & (w < 1e-3)  # Russian roulette
+        live = rng.uniform(size=photons) < 0.1
+        w[low & live] *= 10.0
+        w[low & ~live] = 0.0
+    return tally / photons / (math.pi * (bins[1:] ** 2 - bins[:-1] ** 2))
+
+
+@pytest.mark.parametrize("chl, wavelengths, tol", [(0.05, (440.0, 490.0, 550.0), 0.08),
+                                                    (1.0, (440.0, 550.0), 0.15)])
+def test_fast_body_against_monte_carlo_of_the_same_medium(chl, wavelengths, tol):
+    # The fast path's L_u(0-) / E_d(0-) toward the refracted views that can leave the
+    # water (cosine 0.7-1: inside Snell's window), under a 30 degree sun: Gordon's rrs
+    # with the returning light, times the path-length factor of `renderer._body`, against
+    # the Monte Carlo of the same IOPs and phase functions. 80k photons: the MC's own
+    # noise is a few % (seed to seed); measured fast / MC 1.00-1.06 for Chl 0.05 and
+    # 0.91-1.07 for Chl 1 (its forward-peaked particles make the view dependence
+    # stronger than the factor; without the factor the oblique bin is 0.78-0.89).
+    bins = np.array([0.7, 0.85, 1.0])
+    mu_sun = math.sqrt(1.0 - (1.0 - 0.25) / 1.333**2)  # 30 degree sun, refracted
+    for wl in wavelengths:
+        a, b, bb = (float(x[0]) for x in optics.water_iops_spectral(np.array([wl]), chl))
+        b_w = float(optics.seawater_scattering(np.array([wl]))[0])
+        g = optics.henyey_greenstein_g((bb - 0.5 * b_w) / (b - b_w))
+        mc = _mc_upwelling(a, b, b_w / b, g, mu_sun, bins, 80000, seed=int(wl))
+        rrs = float(optics.water_rrs_spectral(np.array([wl]), chl)[0])
+        mu_v = 0.5 * (bins[1:] + bins[:-1])
+        fast = rrs / (1.0 - 1.7 * rrs) * (mu_sun + 1.0) / (mu_sun + mu_v)
+        np.testing.assert_allclose(fast, mc, rtol=tol)

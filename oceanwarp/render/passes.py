@@ -206,11 +206,14 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     back = 0.5 - 0.5 * nl
     crest = _ipow(toward_sun, sh.crest_power) * _ipow(back, sh.back_power)
     lobe = sh.k_crest * height * crest + sh.k_view * _ipow(nv, sh.view_power)
-    body = _body(sh, e, l[1]) + wp.cw_mul(
+    wt, ok = brdf.refract(v, n, sh.ior)
+    mu_v = wp.float32(1.0)
+    if ok:
+        mu_v = -wt[1]
+    body = _body(sh, e, l[1], mu_v) + wp.cw_mul(
         sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
         + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
     if sh.depth > 0.0:
-        wt, ok = brdf.refract(v, n, sh.ior)
         if ok and wt[1] < 0.0:
             depth = wp.max(p[1] + sh.depth, 0.0)
             path = depth / wp.max(-wt[1], 1.0e-3)

@@ -36,8 +36,13 @@ the sun, n the shading normal):
   D65 into linear sRGB (`optics.water_body_rrs_rgb`). Per pixel (1 - F) times
   L_u / n^2 = rrs E_d(0-) / n^2, E_d(0-) = E_sun max(l.y, 0) (1 - F_sun) + E_sky (1 - F_sky),
   F_sun the flat sea's Fresnel for the sun, F_sky its hemispherical albedo, E_sky the
-  sky's irradiance on a horizontal surface (integrated once per renderer). The view and
-  sun angle dependence of f/Q (Morel and Gentili 1993) is not modelled.
+  sky's irradiance on a horizontal surface (integrated once per renderer). Gordon's rrs is
+  the nadir view's; toward a refracted view of cosine mu_v each source arriving at cosine
+  mu_i (the refracted sun; the sky's irradiance-weighted 0.86) is weighted by
+  (mu_i + 1) / (mu_i + mu_v), single scattering's path-length factor: held to a Monte
+  Carlo of the same medium (tests/test_water_optics.py) within 6 % for Chl 0.05 and 11 %
+  for Chl 1 over the views that leave the water. Azimuth (phase function) dependence is
+  not modelled.
   Artistic, on top and off by default: the Atlas 2019 terms
   [k1 H max(0, l.-v)^p1 (0.5 - 0.5 l.n)^p2 + k2 max(0, v.n)^p3] Css E_sun
   / (1 + Lambda(l)) + k3 Css (max(0, n.l) E_sun + E_sky),
@@ -171,6 +176,10 @@ class ShadeParams:
     the column (forward-scattered light goes on; Gordon's quasi-single scattering)."""
     body_rrs: wp.vec3
     """L_u(0-) / (n^2 E_d(0-)) of the optically deep body [1/sr] (`optics.water_body_rrs_rgb`)."""
+    body_mu_sun: float
+    """Cosine of the refracted sun under water [1]."""
+    body_mu_sky: float
+    """Irradiance-weighted mean cosine of the refracted sky under water [1]."""
     scatter: wp.vec3
     k_crest: float
     k_view: float
@@ -292,20 +301,27 @@ def _sky_up(d: wp.vec3):
 
 
 @wp.func
-def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float):
+def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float, mu_v: float):
     """Upwelling radiance of the optically deep body just below the surface over n^2 (what
-    (1 - F) carries out of the water): rrs E_d(0-) / n^2, with E_d(0-) the sun's
-    irradiance ``e_sun`` on the horizontal through the flat sea's 1 - F and the sky's
-    through 1 - its hemispherical Fresnel albedo."""
-    e_d = e_sun * (wp.max(sun_cos, 0.0) * (1.0 - sh.sun_fresnel)) + sh.sky_irradiance * (
-        1.0 - sh.fresnel_albedo)
+    (1 - F) carries out of the water) toward a refracted view of cosine ``mu_v`` (up):
+    rrs E_d(0-) / n^2, with E_d(0-) the sun's irradiance ``e_sun`` on the horizontal
+    through the flat sea's 1 - F and the sky's through 1 - its hemispherical Fresnel
+    albedo; each weighted by the path-length factor (mu_i + 1) / (mu_i + mu_v) of light
+    arriving at cosine mu_i (single scattering's 1 / (mu_i + mu_v), 1 at nadir view where
+    rrs holds)."""
+    mv = wp.clamp(mu_v, 0.0, 1.0)
+    f_sun = (sh.body_mu_sun + 1.0) / (sh.body_mu_sun + mv)
+    f_sky = (sh.body_mu_sky + 1.0) / (sh.body_mu_sky + mv)
+    e_d = e_sun * (wp.max(sun_cos, 0.0) * (1.0 - sh.sun_fresnel) * f_sun) + sh.sky_irradiance * (
+        (1.0 - sh.fresnel_albedo) * f_sky)
     return wp.cw_mul(sh.body_rrs, e_d)
 
 
 @wp.func
 def _deep_color(sh: ShadeParams, sun_cos: float):
-    """Radiance of the optically deep body as it leaves the water, per 1 - F (`_body`)."""
-    return _body(sh, sh.sun_irradiance, sun_cos)
+    """Radiance of the optically deep body as it leaves the water toward the zenith, per
+    1 - F (`_body` at nadir view)."""
+    return _body(sh, sh.sun_irradiance, sun_cos, 1.0)
 
 
 @wp.func
@@ -395,13 +411,16 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     back = 0.5 - 0.5 * nl
     crest = _ipow(toward_sun, sh.crest_power) * _ipow(back, sh.back_power)
     lobe = sh.k_crest * height * crest + sh.k_view * _ipow(nv, sh.view_power)
-    body = _body(sh, e, l[1]) + wp.cw_mul(
+    wt, ok = brdf.refract(v, n, sh.ior)
+    mu_v = wp.float32(1.0)
+    if ok:
+        mu_v = -wt[1]
+    body = _body(sh, e, l[1], mu_v) + wp.cw_mul(
         sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
         + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
     if sh.depth > 0.0:
         # Finite depth: the refracted view ray reaches the seabed after `path`; Beer-Lambert
         # blends the deep colour toward the sunlit and skylit bed behind it.
-        wt, ok = brdf.refract(v, n, sh.ior)
         if ok and wt[1] < 0.0:
             depth = wp.max(p[1] + sh.depth, 0.0)
             path = depth / wp.max(-wt[1], 1.0e-3)
@@ -603,6 +622,16 @@ def _variance_table(pairs, count: int = VARIANCE_TABLE):
 
 
 @functools.lru_cache(maxsize=16)
+def _refracted_sky_cosine(ior: float, samples: int = 1024) -> float:
+    """Mean cosine under water of a uniform sky's transmitted irradiance (0.86 for water):
+    int mu_w (1 - F(mu)) mu dmu / int (1 - F(mu)) mu dmu, mu_w = sqrt(1 - (1 - mu^2) / n^2)."""
+    mu = (np.arange(samples) + 0.5) / samples
+    t = (1.0 - brdf.fresnel_dielectric_np(mu, np.full_like(mu, ior))) * mu
+    mu_w = np.sqrt(1.0 - (1.0 - mu**2) / ior**2)
+    return float(np.sum(mu_w * t) / np.sum(t))
+
+
+@functools.lru_cache(maxsize=16)
 def _fresnel_albedo(ior: float, samples: int = 1024) -> float:
     """2 int_0^1 F(mu) mu dmu of the exact dielectric Fresnel (0.066 for water)."""
     mu = (np.arange(samples) + 0.5) / samples
@@ -694,7 +723,9 @@ class Renderer:
         absorption = np.asarray(medium.absorption, dtype=np.float64)
         attenuation = absorption + np.asarray(medium.backscattering, dtype=np.float64)
         body_rrs = optics.water_body_rrs_rgb(w) / float(w.ior) ** 2
-        return sun_fresnel, absorption, attenuation, body_rrs
+        mu_sun_w = math.sqrt(max(1.0 - (1.0 - sun_mu**2) / float(w.ior) ** 2, 0.0))
+        return (sun_fresnel, absorption, attenuation, body_rrs, mu_sun_w,
+                _refracted_sky_cosine(float(w.ior)))
 
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
@@ -709,7 +740,8 @@ class Renderer:
         sh.sky_irradiance = wp.vec3(*self.env.sky_irradiance.astype(np.float32))
         sh.ior = float(w.ior)
         sh.fresnel_albedo = _fresnel_albedo(float(w.ior))
-        sh.sun_fresnel, absorption, attenuation, body_rrs = self._optics
+        (sh.sun_fresnel, absorption, attenuation, body_rrs, sh.body_mu_sun,
+         sh.body_mu_sky) = self._optics
         sh.seabed_albedo = wp.vec3(*w.seabed_albedo)
         sh.alpha = float(w.roughness) ** 2
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
