@@ -50,6 +50,8 @@ import functools
 import numpy as np
 import warp as wp
 
+# Warp's own CPU flags (OCEANWARP_CPU_FLAGS through warp_runtime.init): -march=native
+# measured no faster for these tables (0.166 vs 0.152 CPU s per environment).
 wp.set_module_options({"enable_backward": False})
 
 N_BANDS = 16
@@ -603,6 +605,15 @@ def transmittance_to_rgb(tr: np.ndarray) -> np.ndarray:
     sun = solar_spectrum()
     white = sun @ band_to_rgb()
     return np.clip((np.asarray(tr, dtype=np.float64) * sun) @ band_to_rgb() / white, 0.0, 1.0)
+
+
+@functools.lru_cache(maxsize=8)
+def cached(visibility_km: float, ozone_du: float, ground_albedo: float,
+           sun_angular_radius: float, device: str) -> Atmosphere:
+    """One `Atmosphere` per set of constituents and device: its transmittance and
+    multiple-scattering tables do not depend on the sun, so a new sun position only
+    costs its sky and aerial-perspective tables."""
+    return Atmosphere(visibility_km, ozone_du, ground_albedo, sun_angular_radius, device)
 
 
 class Atmosphere:

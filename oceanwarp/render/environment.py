@@ -358,8 +358,8 @@ class Environment:
         clock = time.perf_counter()
         timings = {}
         radius = math.radians(0.5 * cfg.sun.angular_diameter)
-        atm = atmosphere.Atmosphere(cfg.sky.aerosol, cfg.sky.ozone, cfg.sky.ground_albedo,
-                                    radius, device=device)
+        atm = atmosphere.cached(float(cfg.sky.aerosol), float(cfg.sky.ozone),
+                                float(cfg.sky.ground_albedo), radius, str(device))
         wp.synchronize_device(device)
         timings["transmittance_and_multiple_scattering_s"] = time.perf_counter() - clock
         altitude = float(cfg.sky.altitude) + max(float(cfg.camera.position[1]), 0.0)
