@@ -412,6 +412,7 @@ def test_clips_and_workers_give_the_single_files_shot(shots, tmp_path):
      "sees the point straight below it"),
     (["--extent", "10", "10"], SHOT, "--extent applies to the uniform grid"),
     (["--lod", "uniform"], SHOT, "--lod uniform contradicts --grid camera"),
+    (["--hdri-width", "30"], SHOT, "--hdri-width: must be a multiple of 4"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, args, text, message):
     cfg = tmp_path / "bad.yaml"
@@ -548,3 +549,13 @@ def test_blender_renders_the_same_shot(tmp_path):
     print("region: oceanwarp, cycles, ratio", measured)
     for name, (_, _, ratio) in measured.items():
         assert 0.75 <= ratio <= 1.25, (name, measured)
+
+    # The Z-up export renders the same shot in Blender (its world is Z up either way):
+    # the same pixels but for float rounding of the rotated geometry and the noise it
+    # moves, within 1 % per region.
+    _, out_z, _ = export(tmp_path, "render_z", SHOT, "--hdri-width", "1024", "--up-axis", "Z")
+    run_blender(out_z, tmp_path / "cycles_z.exr", 32, tmp_path)
+    z, _ = read_image(tmp_path / "cycles_z.exr")
+    lum_z = luminance(z[..., :3])
+    for name, m in masks.items():
+        assert lum_z[m].mean() == pytest.approx(lum_t[m].mean(), rel=0.01), name

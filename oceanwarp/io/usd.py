@@ -150,8 +150,9 @@ class ExportOptions:
         if not (self.coarsen_distance > 0 and np.isfinite(self.coarsen_distance)):
             raise ValueError(f"--coarsen-distance: must be > 0 m, got {self.coarsen_distance}")
         w, h = self.hdri_size
-        if not (w >= 8 and h >= 4 and w == 2 * h and w % 4 == 0):
-            raise ValueError(f"HDRI size must be 2N x N with N >= 4 and N even, got {w}x{h}")
+        if not (w >= 8 and w == 2 * h and w % 4 == 0):
+            raise ValueError(f"--hdri-width: must be a multiple of 4 and at least 8 (the "
+                             f"HDRI is W x W/2), got {w}")
 
 
 # ----------------------------------------------------------------------------- frames
