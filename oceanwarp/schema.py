@@ -311,8 +311,10 @@ class Sky(Strict):
 
 class Water(Strict):
     ior: StrictFloat = F(1.333, "Index of refraction of water [1].", ge=1.0, le=3.0)
-    roughness: StrictFloat = F(0.08, "Perceptual GGX roughness of the resolved surface [1].",
-                         ge=0.0, le=1.0)
+    roughness: StrictFloat = F(
+        0.05, "Beckmann roughness alpha of the slopes finer than the wave spectrum holds "
+        "(capillaries beyond its gravity-capillary cut), isotropic, added to the spectrum's "
+        "unresolved slopes: per-axis slope variance alpha^2 / 2 [1].", ge=0.0, le=1.0)
     absorption: RGB | None = F(
         None,
         "Beer-Lambert absorption per channel [1/m], an override; null computes it from "

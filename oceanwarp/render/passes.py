@@ -54,7 +54,7 @@ import warp as wp
 
 from oceanwarp.ocean.frame import F_DX, F_DZ, F_H, OceanFrame, vec8
 from oceanwarp.ocean.sampling import sample_normal, sample_ocean
-from oceanwarp.render import brdf, camera, march, scene, sky
+from oceanwarp.render import brdf, camera, lobes, march, scene, sky
 from oceanwarp.render.renderer import (
     CPU_FLAGS,
     FOAM_MIN,
@@ -67,13 +67,11 @@ from oceanwarp.render.renderer import (
     _filtered_surface,
     _ipow,
     _seabed,
-    _sky_up,
+    _slope_cov_above,
     _transmittance,
-    _variance_above,
     aerial_lookup,
     horizon_far_sea,
     shade_object,
-    sky_lookup,
     sky_view,
 )
 from oceanwarp.schema import Config, RenderPass
@@ -183,8 +181,8 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     k_cut = sh.k_grid
     if footprint > 0.0:
         k_cut = wp.min(wp.pi / footprint, sh.k_grid)
-    sigma2 = 0.5 * _variance_above(table, sh, k_cut)
-    alpha = brdf.roughness_with_slope_variance(sh.alpha, sigma2)
+    cov = _slope_cov_above(sh, k_cut)
+    alpha = wp.sqrt(cov[0] + cov[1])
 
     l = sh.sun_dir
     e_sun = sh.sun_irradiance
@@ -195,11 +193,8 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
         vis = scene.sun_visibility(objects, object_count, p, l, sh.tan_sun_radius, -1)
     e = e_sun * vis
 
-    alpha_sun = brdf.roughness_with_slope_variance(alpha, sh.sun_sigma2)
-    spec = brdf.dielectric_specular(n, v, l, alpha_sun, sh.ior) * wp.max(nl, 0.0) * e
-    r = brdf.reflect(v, n)
-    env = sky_lookup(sky_table, _sky_up(r))
-    fresnel = brdf.fresnel_dielectric(wp.max(nv, alpha), sh.ior)
+    spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
+    env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
 
     height = wp.clamp(p[1] * sh.height_scale, 0.0, 1.0)
     toward_sun = wp.max(wp.dot(l, d), 0.0)
@@ -221,7 +216,7 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
             tr = _transmittance(sh.attenuation, path)
             body = wp.cw_mul(body, wp.vec3(1.0) - tr) + wp.cw_mul(bed, tr)
 
-    refl = env * fresnel
+    refl = env
     trans = body * (1.0 - fresnel)
     foam_term = wp.vec3(0.0)
     if foam > FOAM_MIN:

@@ -106,7 +106,7 @@ from oceanwarp.ocean.sampling import (
     sample_level,
     sample_normal,
 )
-from oceanwarp.render import brdf, camera, colour, march, scene, sky
+from oceanwarp.render import brdf, camera, colour, lobes, march, scene, sky
 from oceanwarp.render.bounds import surface_bounds
 from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, tests)
     SKY_IRRADIANCE_SAMPLES,
@@ -168,7 +168,12 @@ class ShadeParams:
     fresnel_albedo: float
     """Cosine-weighted hemispherical mean of the water's Fresnel reflectance [1]."""
     alpha: float
-    """GGX alpha of the resolved water surface [1]."""
+    """Beckmann roughness ``water.roughness`` of the slopes finer than the spectrum holds
+    (per-axis slope variance alpha^2 / 2, isotropic) [1]."""
+    slope_cov: wp.array(dtype=wp.vec3)
+    """(var_xx, var_zz, cov_xz) of the slopes above each k of the variance grid [1]."""
+    lobes: lobes.LobeTables
+    """The pre-integrated reflection of the sky by the rough surface (`lobes`)."""
     absorption: wp.vec3
     """[1/m]"""
     attenuation: wp.vec3
@@ -237,17 +242,19 @@ def sky_view(table: wp.array2d(dtype=wp.vec3), sp_sky: sky.SkyParams, cos_sun: f
 
 
 @wp.func
-def _variance_above(table: wp.array(dtype=float), sh: ShadeParams, k: float):
-    """Slope variance (total, both axes) of the waves above wavenumber k [1]."""
+def _slope_cov_above(sh: ShadeParams, k: float):
+    """Slope covariance (var_xx, var_zz, cov_xz) [1] of the waves above wavenumber k, plus
+    the isotropic ``water.roughness`` part: the Beckmann lobe of the shading (`lobes`)."""
+    extra = 0.5 * sh.alpha * sh.alpha
+    cov = wp.vec3(extra, extra, 0.0)
     if sh.var_count == 0:
-        return 0.0
+        return cov
+    if sh.var_count == 1:
+        return cov + sh.slope_cov[0]
     x = (wp.log2(wp.max(k, 1.0e-12)) - sh.var_log2k0) * sh.var_inv_dlog2k
     x = wp.clamp(x, 0.0, float(sh.var_count - 1))
     i = wp.min(int(x), sh.var_count - 2)
-    if sh.var_count == 1:
-        return table[0]
-    f = x - float(i)
-    return wp.lerp(table[i], table[i + 1], f)
+    return cov + wp.lerp(sh.slope_cov[i], sh.slope_cov[i + 1], x - float(i))
 
 
 @wp.func
@@ -292,12 +299,6 @@ def _ipow(x: float, n: int):
         if e > 0:
             base = base * base
     return r
-
-
-@wp.func
-def _sky_up(d: wp.vec3):
-    """``d`` mirrored above the horizon (a reflection that points down sees the sky)."""
-    return wp.vec3(d[0], wp.abs(d[1]), d[2])
 
 
 @wp.func
@@ -382,8 +383,9 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     k_cut = sh.k_grid
     if footprint > 0.0:
         k_cut = wp.min(wp.pi / footprint, sh.k_grid)
-    sigma2 = 0.5 * _variance_above(table, sh, k_cut)
-    alpha = brdf.roughness_with_slope_variance(sh.alpha, sigma2)
+    # The slopes the shading normal no longer holds: a Gaussian (Beckmann) lobe.
+    cov = _slope_cov_above(sh, k_cut)
+    alpha = wp.sqrt(cov[0] + cov[1])  # its isotropic Beckmann roughness
 
     l = sh.sun_dir
     e_sun = sh.sun_irradiance
@@ -394,15 +396,11 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
         vis = scene.sun_visibility(objects, object_count, p, l, sh.tan_sun_radius, -1)
     e = e_sun * vis
 
-    # Interface: sun specular (lobe widened by the sun disk) and the sky's reflection.
-    alpha_sun = brdf.roughness_with_slope_variance(alpha, sh.sun_sigma2)
-    spec = brdf.dielectric_specular(n, v, l, alpha_sun, sh.ior) * wp.max(nl, 0.0) * e
-    r = brdf.reflect(v, n)
-    env = sky_lookup(sky_table, _sky_up(r))
-    # The sky through a rough lobe: the facets seen at grazing view lean toward the eye,
-    # so the mean incidence is no more grazing than the lobe's slope allows. The same
-    # Fresnel factor splits what is reflected from what enters the water.
-    fresnel = brdf.fresnel_dielectric(wp.max(nv, alpha), sh.ior)
+    # Interface: the sun's glitter (lobe widened by the sun disk) and the sky integrated
+    # over the lobe (pre-integrated tables); its albedo splits what is reflected from
+    # what enters the water.
+    spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
+    env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
 
     # Body: the optically deep water's upwelling light from its IOPs, plus the artistic
     # Atlas crest scattering on top (off by default).
@@ -428,7 +426,7 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
             tr = _transmittance(sh.attenuation, path)
             body = wp.cw_mul(body, wp.vec3(1.0) - tr) + wp.cw_mul(bed, tr)
 
-    water = spec + env * fresnel + body * (1.0 - fresnel)
+    water = spec + env + body * (1.0 - fresnel)
 
     # Foam: a diffuse layer over the water.
     if foam > FOAM_MIN:
@@ -631,6 +629,22 @@ def _refracted_sky_cosine(ior: float, samples: int = 1024) -> float:
     return float(np.sum(mu_w * t) / np.sum(t))
 
 
+def _covariance_table(frame: OceanFrame, count: int) -> np.ndarray:
+    """(var_xx, var_zz, cov_xz) above k on `_variance_table`'s grid of
+    ``frame.unresolved_slope_variance`` (count entries): from
+    ``frame.unresolved_slope_covariance`` where the frame has it on the same k, else the
+    total variance split evenly between the axes (isotropic)."""
+    pairs = frame.unresolved_slope_variance
+    if count == 0:
+        return np.zeros((1, 3), np.float32)
+    rows = frame.unresolved_slope_covariance
+    if rows and len(rows) == len(pairs):
+        cols = [_variance_table([(r[0], r[1 + j]) for r in rows], count)[0] for j in range(3)]
+        return np.stack(cols, axis=-1).astype(np.float32)
+    half = 0.5 * _variance_table(pairs, count)[0]
+    return np.stack([half, half, np.zeros_like(half)], axis=-1).astype(np.float32)
+
+
 @functools.lru_cache(maxsize=16)
 def _fresnel_albedo(ior: float, samples: int = 1024) -> float:
     """2 int_0^1 F(mu) mu dmu of the exact dielectric Fresnel (0.066 for water)."""
@@ -705,6 +719,10 @@ class Renderer:
         self._pyramid: FieldPyramid | None = None
         self._variance_key = None
         self._variance = None
+        self._slope_cov = None
+        # The sky through the rough surface, pre-integrated once per sky (`lobes`).
+        self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
+                                             self.device, threads=self.threads)
         self._loaded: set = set()
 
     # -- per frame -----------------------------------------------------------------
@@ -743,7 +761,9 @@ class Renderer:
         (sh.sun_fresnel, absorption, attenuation, body_rrs, sh.body_mu_sun,
          sh.body_mu_sky) = self._optics
         sh.seabed_albedo = wp.vec3(*w.seabed_albedo)
-        sh.alpha = float(w.roughness) ** 2
+        sh.alpha = float(w.roughness)
+        sh.slope_cov = self._slope_cov
+        sh.lobes = self.lobes
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
         sh.attenuation = wp.vec3(*attenuation.astype(np.float32))
         sh.body_rrs = wp.vec3(*body_rrs.astype(np.float32))
@@ -792,6 +812,8 @@ class Renderer:
             table, k0, dlk, count = _variance_table(key)
             self._variance = (wp.array(table, dtype=float, device=self.device), k0, dlk, count)
             self._variance_key = key
+            cov = _covariance_table(frame, count)
+            self._slope_cov = wp.array(cov, dtype=wp.vec3, device=self.device)
         self.objects.update(frame)
 
         cam = camera.camera_params(self.cfg.camera, self.width, self.height, t)
