@@ -22,7 +22,7 @@ the sun, n the shading normal):
 - Sun: the specular lobe times the sun's irradiance (``sky.sun_color``), its lobe widened
   by the sun's finite disk (``sun.angular_diameter``: a disk of radius r moves the half
   vector by up to r / 2, per-axis slope variance r^2 / 16).
-- Sky reflection: the Preetham sky in the mirror direction (mirrored back above the
+- Sky reflection: the sky model's sky in the mirror direction (mirrored back above the
   horizon; through a hemi-octahedral table of the sky built once per renderer), weighted
   by the exact Fresnel F at max(n.v, alpha): the facets seen at grazing view lean toward
   the eye, so the mean incidence is no more grazing than the lobe allows. 1 - F of the
@@ -66,7 +66,7 @@ the sun, n the shading normal):
   hit, from the sky model's table over (distance, elevation, azimuth from the sun)
   (`environment.AerialPerspective`; ``sky.aerial_perspective``).
 
-Sky pixels show the Preetham sky and the sun disk. A sample whose footprint
+Sky pixels show the sky model (`environment`) and the sun disk. A sample whose footprint
 (`camera.sample_footprint`) straddles the horizon of the flat sea (d.y = 0) mixes the
 sky and the far sea, the mean plane as ``HIT_FAR``, each seen in the middle of its part
 of the footprint, by the footprint's exact coverage (`camera.horizon_split`): not the

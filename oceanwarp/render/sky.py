@@ -1,5 +1,10 @@
 """Analytic daylight: Preetham et al. 1999 sky, sun disk with limb darkening, sun colour.
 
+This is ``sky.model: preetham``; the default physical sky is `atmosphere`, and the
+renderer reads either through `environment.Environment`. `SkyParams` carries the sun
+disk (direction, disk colour, radius, limb darkening) for both models; its Perez fields
+are the Preetham model's alone.
+
 Preetham, Shirley, Smits, "A Practical Analytic Model for Daylight", SIGGRAPH 1999:
 the Perez et al. distribution
 
