@@ -177,8 +177,51 @@ def test_fog_density_is_refused_under_the_physical_model(tmp_path):
     assert config.load(path).sky.fog_density == 0.001
 
 
-def test_environment_speed_is_measured(physical):
-    t = physical.timings
-    assert set(t) >= {"transmittance_and_multiple_scattering_s", "sky_table_s",
-                      "aerial_perspective_s"}
-    assert all(v > 0 for v in t.values())
+def test_a_new_sun_reuses_the_constituents_tables(physical):
+    # Transmittance and multiple scattering depend only on the air: a second sun
+    # position with the same sky.* reuses them and builds only its sky and haze tables.
+    other = Environment.from_config(cfg_of(el=40.0, az=10.0))
+    assert other.atmosphere is physical.atmosphere
+    assert other.timings["transmittance_and_multiple_scattering_s"] < 0.05
+    assert set(other.timings) == {"transmittance_and_multiple_scattering_s", "sky_table_s",
+                                  "aerial_perspective_s"}
+    hazier = Environment.from_config(cfg_of(aerosol=10.0))
+    assert hazier.atmosphere is not physical.atmosphere
+
+
+def test_the_renderer_sees_the_far_sea_through_the_air():
+    # The same frame with and without aerial perspective in a 2 km haze (the sun behind
+    # the camera): near water barely changes, the far sea 300-700 m away (just under the
+    # horizon) turns toward the horizon sky.
+    from oceanwarp.ocean import sampling
+    from oceanwarp.render import camera, march
+    from oceanwarp.render.renderer import Renderer
+    from oceanwarp.schema import Render
+
+    frame = sampling.analytic_frame([(0.3, 3, 1, 0.2), (0.1, -5, 7, 1.1)], patch_size=48.0,
+                                    n=64, choppiness=1.0, foam_threshold=0.95)
+    cam = Camera(position=(0.0, 6.0, 0.0), yaw=-90.0, pitch=-2.0, fov=30.0)
+    images = {}
+    for ap in (True, False):
+        cfg = Config(camera=cam, render=Render(width=48, height=32),
+                     sun=Sun(elevation=20.0, azimuth=90.0),
+                     sky=Sky(aerial_perspective=ap, aerosol=2.0))
+        r = Renderer(cfg, threads=2)
+        images[ap] = (r.render(frame, 0.0), r.hits(), r)
+    (with_air, hits, r), (without, _h, _r) = images[True], images[False]
+    water = hits[..., 3] == march.HIT_SURFACE
+    t = np.where(water, hits[..., 0], np.nan)
+    far = water & (t > 300.0)
+    assert far.sum() > 10
+    # Every water pixel is the same pixel without air, times the table's transmittance,
+    # plus its in-scattering, along the pixel's ray over its hit distance (1 spp: the
+    # pixel centre's ray).
+    dirs, _ = camera.ray_directions(cfg.camera, cfg.render)
+    mid = water & (t < 250.0)  # the horizon row's far sea is seen along another ray
+    ins, tr = r.env.aerial_np(dirs[mid], t[mid])
+    np.testing.assert_allclose(with_air[mid], without[mid] * tr + ins, rtol=2e-3, atol=1e-6)
+    assert np.all(tr[t[mid] > 100.0] < 0.9)  # 2 km visibility: e^(-2 x 0.1) = 0.82
+    horizon = r.env.radiance_np(np.array([[0.0, 0.001, -1.0]]))[0]
+    gap_with = np.abs(with_air[far] - horizon).mean()
+    gap_without = np.abs(without[far] - horizon).mean()
+    assert gap_with < 0.6 * gap_without
