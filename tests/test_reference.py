@@ -238,14 +238,17 @@ def _small_default(w=24, h=14):
 
 def test_error_falls_as_one_over_sqrt_spp():
     """RMS error against a 512-path render of the default sea (24 x 14): the slope of
-    log error over log spp at 4, 16, 64 paths is within [-0.6, -0.4]."""
+    log error over log spp at 4, 16, 64 paths (mean squared error over 32, 8, 2 renders
+    of other seeds) is within [-0.6, -0.4]."""
     cfg, frame = _small_default()
     truth = ref.render_reference(cfg, frame, 0.0, spp=512, seed=100)
     spps = np.array([4, 16, 64])
     errors = []
     for spp in spps:
+        # As many paths at every level (128 per pixel), so that the rare bright paths
+        # (glitter) weigh alike in each level's mean squared error.
         trials = [ref.render_reference(cfg, frame, 0.0, spp=int(spp), seed=s)
-                  for s in range(1, 3)]
+                  for s in range(1, 1 + 128 // int(spp))]
         errors.append(np.sqrt(np.mean([np.mean((t - truth) ** 2) for t in trials])))
     slope = np.polyfit(np.log(spps), np.log(errors), 1)[0]
     assert -0.6 <= slope <= -0.4, (slope, errors)

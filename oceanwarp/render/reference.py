@@ -29,7 +29,8 @@ Per path (one per pixel sample; ``render.reference_samples`` of them per pixel):
   isotropic half of ``unresolved_slope_variance`` where a frame has no covariance), are
   microfacets with a Gaussian slope distribution: an anisotropic Beckmann lobe around
   the resolved normal (Cox and Munk 1954; Bruneton, Neyret and Holzschuch 2010), with
-  Beckmann's exact Smith Lambda (erf form) in height-correlated G2. ``water.roughness``
+  Beckmann's exact Smith Lambda (erf form) in height-correlated G2: D and Lambda are
+  `brdf.beckmann_d_aniso` / `brdf.beckmann_lambda_aniso` in `brdf.slope_frame`. ``water.roughness``
   adds its GGX alpha = roughness^2 as a Beckmann alpha of the same slope variance
   (alpha^2 / 2 per axis, `brdf.roughness_with_slope_variance`'s moment match). The
   microfacet normal is sampled from D(m) (m.n) (Gaussian slopes, Box-Muller), exact
@@ -166,7 +167,6 @@ _DIM_KEY = wp.constant(wp.uint32(0x9E3779B1))
 _PIXEL_KEY = wp.constant(wp.uint32(0x85EBCA77))
 _SAMPLE_KEY = wp.constant(wp.uint32(0xC2B2AE3D))
 _CAMERA_DIMS = wp.constant(1 << 20)
-INV_SQRT_PI = wp.constant(0.5641895835477563)
 
 
 @wp.struct
@@ -283,45 +283,17 @@ def exp3(v: wp.vec3, t: float) -> wp.vec3:
 
 
 @wp.func
-def beckmann_slope_pdf(sx: float, sz: float, cov: wp.vec3) -> float:
-    """Gaussian density p22 of the slopes (sx, sz) with covariance ((xx, xz), (xz, zz))."""
-    det = wp.max(cov[0] * cov[1] - cov[2] * cov[2], 1.0e-30)
-    q = (cov[1] * sx * sx - 2.0 * cov[2] * sx * sz + cov[0] * sz * sz) / det
-    return wp.exp(-0.5 * q) / (2.0 * wp.pi * wp.sqrt(det))
-
-
-@wp.func
 def beckmann_d(n: wp.vec3, t1: wp.vec3, t2: wp.vec3, cov: wp.vec3, m: wp.vec3) -> float:
-    """Anisotropic Beckmann NDF D(m) = p22(slopes of m) / cos^4(theta_m), so that
-    int D(m) (m.n) dm = 1 (the slope density in the tangent frame of n)."""
-    c = wp.dot(m, n)
-    if c <= 0.0:
-        return 0.0
-    sx = -wp.dot(m, t1) / c
-    sz = -wp.dot(m, t2) / c
-    c2 = c * c
-    return beckmann_slope_pdf(sx, sz, cov) / (c2 * c2)
+    """`brdf.beckmann_d_aniso` of the world microfacet normal m about n ((t1, t2) its
+    `brdf.slope_frame`): D(m) = p(slopes) / cos^4, int D(m) (m.n) dm = 1."""
+    return brdf.beckmann_d_aniso(brdf.to_slope_frame(m, n, t1, t2), cov)
 
 
 @wp.func
 def beckmann_lambda(n: wp.vec3, t1: wp.vec3, t2: wp.vec3, cov: wp.vec3, w: wp.vec3) -> float:
-    """Smith Lambda of the Gaussian slopes for direction w (either side of n): with the
-    slope variance sigma^2 along w's azimuth and a = 1 / (sqrt(2 sigma^2) tan theta),
-    Lambda = (erf(a) - 1) / 2 + exp(-a^2) / (2 a sqrt(pi)) (Walter et al. 2007, eq. 27
-    with Beckmann's alpha along w)."""
-    c = wp.abs(wp.dot(w, n))
-    x = wp.dot(w, t1)
-    z = wp.dot(w, t2)
-    s2 = x * x + z * z
-    if s2 <= 0.0:
-        return 0.0
-    var = (cov[0] * x * x + 2.0 * cov[2] * x * z + cov[1] * z * z) / s2
-    if var <= 0.0:
-        return 0.0
-    a = c / (wp.sqrt(2.0 * var * s2))
-    if a > 8.0:
-        return 0.0
-    return 0.5 * (wp.erf(a) - 1.0) + wp.exp(-a * a) * INV_SQRT_PI / (2.0 * a)
+    """`brdf.beckmann_lambda_aniso` (exact erf form, the slope variance along w's azimuth)
+    of world direction w, either side of n."""
+    return brdf.beckmann_lambda_aniso(brdf.to_slope_frame(w, n, t1, t2), cov)
 
 
 @wp.func
@@ -354,7 +326,7 @@ def interface_eval(n: wp.vec3, cov: wp.vec3, ior: float, wo: wp.vec3, wi: wp.vec
     """Rough dielectric BSDF f(wo, wi) (radiance transport, wo toward the eye) and the pdf
     of `interface_sample` choosing wi: (f, pdf). pbrt-v4 ``DielectricBxDF`` with the
     Beckmann lobe of ``cov`` around the macro normal n (up, the air side); no cosine."""
-    t1, t2 = tangent_frame(n)
+    t1, t2 = brdf.slope_frame(n)
     cos_o = wp.dot(n, wo)
     cos_i = wp.dot(n, wi)
     if cos_o == 0.0 or cos_i == 0.0:
@@ -397,7 +369,7 @@ def interface_sample(n: wp.vec3, cov: wp.vec3, ior: float, smooth: int, wo: wp.v
     """Sample wi for wo: (wi, weight = f |cos wi| / pdf, pdf (0 for a delta lobe),
     transmitted, ok). The microfacet normal from D(m) (m.n), reflection with probability
     F(wo.m); a sample on the wrong side of n is lost (ok False), as masking says."""
-    t1, t2 = tangent_frame(n)
+    t1, t2 = brdf.slope_frame(n)
     cos_o = wp.dot(n, wo)
     wm = n
     if smooth == 0:
@@ -708,7 +680,7 @@ def lobe_pdf(rp: RefParams, w: wp.vec3, l: wp.vec3) -> float:
     if lm <= 0.0 or tm >= 0.0:
         return 0.0
     up = wp.vec3(0.0, 1.0, 0.0)
-    t1, t2 = tangent_frame(up)
+    t1, t2 = brdf.slope_frame(up)
     s = lm + rp.ior * tm
     return beckmann_d(up, t1, t2, rp.slope_cov, m) * m[1] * rp.ior * rp.ior * wp.abs(tm) / (
         s * s)
@@ -721,7 +693,7 @@ def lobe_sample(rp: RefParams, u1: float, u2: float, u3: float, u4: float):
     p_lobe(w | l), ok)."""
     l, sun_w, p_sun = sun_sample(rp, u1, u2)
     up = wp.vec3(0.0, 1.0, 0.0)
-    t1, t2 = tangent_frame(up)
+    t1, t2 = brdf.slope_frame(up)
     m = beckmann_sample(up, t1, t2, rp.slope_cov, u3, u4)
     bad = wp.vec3(0.0)
     if wp.dot(l, m) <= 0.0:
