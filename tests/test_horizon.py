@@ -32,8 +32,11 @@ def sea():
 def config(pitch_rad: float, roll: float = 0.0, eye: float = 4.0, **render) -> Config:
     cam = Camera(position=(0.0, eye, 0.0), yaw=-90.0, pitch=PITCH + math.degrees(pitch_rad),
                  roll=roll, fov=FOV)
+    # The Preetham sky: under the physical one (haze or not) the far sea mirrors a horizon
+    # sky as bright as itself, so the sea/sky contrast these tests need to see the
+    # coverage split move drops below their thresholds (#15).
     return Config(camera=cam, render=Render(width=W, height=H, **render),
-                  sun={"elevation": 4.0, "azimuth": -90.0})
+                  sun={"elevation": 4.0, "azimuth": -90.0}, sky={"model": "preetham"})
 
 
 def straddling(cfg: Config) -> np.ndarray:
