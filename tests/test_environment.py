@@ -225,3 +225,28 @@ def test_the_renderer_sees_the_far_sea_through_the_air():
     gap_with = np.abs(with_air[far] - horizon).mean()
     gap_without = np.abs(without[far] - horizon).mean()
     assert gap_with < 0.6 * gap_without
+
+
+@pytest.mark.parametrize("model", ["physical", "preetham"])
+def test_rays_leaving_the_scene_downward_see_a_darkened_horizon(model):
+    import warp as wp
+
+    @wp.kernel
+    def below(table: wp.array2d(dtype=wp.vec3), params: sky.SkyParams,
+              dirs: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
+        i = wp.tid()
+        out[i] = environment.below_horizon(table, params, dirs[i])
+
+    env = Environment.from_config(cfg_of(model=model))
+    el = np.radians(np.linspace(-89.0, -0.01, 30))
+    dirs = np.stack([np.cos(el) * 0.6, np.sin(el), np.cos(el) * -0.8], -1).astype(np.float32)
+    out = wp.empty(len(dirs), dtype=wp.vec3)
+    wp.launch(below, dim=len(dirs), inputs=[env.table, env.params, wp.array(dirs, dtype=wp.vec3),
+                                            out])
+    rad = out.numpy()
+    horizon = environment.sky_lookup_np(env.table, np.array([[0.6, 0.0, -0.8]]))[0]
+    assert np.isfinite(rad).all() and (rad >= 0).all()
+    np.testing.assert_allclose(rad[-1], horizon, rtol=3e-3)  # continuous at the horizon
+    lum = rad.sum(-1)
+    assert np.all(np.diff(lum) >= -1e-9)  # darker with depth
+    assert lum[0] >= 0.29 * horizon.sum()  # toward below_horizon_factor (0.3), not black
