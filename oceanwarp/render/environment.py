@@ -11,9 +11,20 @@ need of the sky, whatever its model (``sky.model``):
   leave the scene and the reflection on the water read per pixel;
 - ``sun_dir``, ``sun_irradiance`` [E0], ``sun_angular_radius`` [rad] and
   ``sky_irradiance`` [E0] (the sky's irradiance on a horizontal surface) on the host;
+- ``aerial``: the air between the eye and what it sees, an `AerialPerspective` table
+  over (distance, elevation, azimuth from the sun) that kernels read with
+  `aerial_apply` / `aerial_lookup` (the beauty's ``_fog`` and the ``fog`` pass);
 - ``radiance_np(dirs)``: the sky radiance in any direction (what the table holds),
   ``latlong(w, h)``: the sky as a latitude-longitude image (the ``oceanwarp sky`` HDRI),
   ``hdri_metadata()``: what a DCC tool needs to place that image and its sun.
+
+Models (``sky.model``): ``physical`` fills the tables from `atmosphere` (spectral
+Rayleigh, Mie and ozone with multiple scattering, Hillaire 2020) for the eye's altitude
+(``sky.altitude`` + the camera's height); below the horizon `radiance_np` is the sunlit
+ground through the air. ``preetham`` is `sky`'s analytic fit, its aerial perspective the
+grey fog exp(-``sky.fog_density`` t) toward the horizon colour. Rays that leave the
+scene pointing down see `below_horizon` (the table's horizon, darkened with depth) for
+both.
 
 Units: as `sky` -- irradiance 1.0 = E0, the extraterrestrial solar illuminance
 (128 klx), radiance in E0 per steradian, linear sRGB. Directions: Y up, azimuth from
