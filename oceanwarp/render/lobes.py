@@ -18,9 +18,15 @@ roughness alpha (per-axis slope variance alpha^2 / 2):
   it). mu = n.v on a grid uniform in sqrt(mu) (`ALBEDO_MU` entries), alpha on
   `LOBE_LEVELS` levels uniform in sqrt(alpha) up to `ALPHA_MAX`.
 - ``sky[level, j, i]``: the lobe-mean sky radiance L_r / A for the reflection direction
-  r of the hemi-octahedral texel (i, j) (the view v = r mirrored about the up normal),
+  r of texel (elevation j, azimuth i) (`lobe_direction`: uniform in sqrt(r.y), which
+  resolves the horizon, where the lobe's masking and the sky change fastest; the view
+  v = r mirrored about the up normal),
   the sky weighted by D G2 F over the lobe, including its view-dependent shape: toward
-  grazing the lobe leans up and the part reflected below the horizon is masked.
+  grazing the lobe leans up and the part reflected below the horizon is masked. Levels
+  narrower than `RATIO_ALPHA` store its ratio to the sky's radiance toward r, which the
+  shading multiplies back from the sky's own (finer) table: the sky's steep aureole
+  interpolated on this coarser grid was 2.5-6 % high, the ratio is smooth; wider lobes
+  store the mean itself, smooth where the sky's horizon is not.
 
 Shading (`reflected_sky`): alpha along the view, alpha_v = sqrt(2 u^T Sigma u) with u the
 view's azimuth in the slope frame (what masks and widens the lobe in the plane of
@@ -52,12 +58,14 @@ import numpy as np
 import warp as wp
 
 from oceanwarp.render import brdf
-from oceanwarp.render.environment import sky_lookup, sky_table_direction
+from oceanwarp.render.environment import sky_lookup
 
 wp.set_module_options({"enable_backward": False})
 
-LOBE_TABLE = 48
-"""Texels per side of the hemi-octahedral lobe-mean sky table."""
+LOBE_ELEVATIONS = 32
+"""Elevations of the lobe-mean sky table, uniform in sqrt(r.y) (dense at the horizon)."""
+LOBE_AZIMUTHS = 64
+"""Azimuths of it, uniform over 360 degrees."""
 LOBE_LEVELS = 16
 """Roughness levels of both tables (level 0 is the mirror)."""
 ALBEDO_MU = 64
@@ -65,10 +73,16 @@ ALBEDO_MU = 64
 ALPHA_MAX = 1.0
 """Beckmann roughness of the last level [1] (per-axis slope variance 0.5; Cox and Munk's
 sea at 25 m/s has about 0.065); rougher lobes read the last level."""
-BUILD_SAMPLES = 12
-"""Stratified slope samples per axis of each sky-table texel (144 per texel)."""
+BUILD_SAMPLES = 14
+"""Stratified slope samples per axis of each sky-table texel (196 per texel)."""
 ALBEDO_SAMPLES = 48
 """... and of each albedo entry (2304)."""
+RATIO_ALPHA = wp.constant(0.3)
+"""Levels of Beckmann roughness below this hold the lobe mean over the sky's own radiance
+(narrow lobes follow the sky's steep aureole), rougher ones the lobe mean itself (smooth
+where the sky is not: its horizon) [1]."""
+RADIANCE_MIN = wp.constant(1.0e-12)
+"""Sky radiance below which the lobe-mean table holds 1 (a black sky stays black)."""
 MU_MIN = wp.constant(1.0e-3)
 """Smallest n.v the tables are built for (the grazing end of the albedo table) [1]."""
 
@@ -78,7 +92,10 @@ class LobeTables:
     """The pre-integrated tables the shading reads (built by `build_lobe_tables`)."""
 
     sky: wp.array3d(dtype=wp.vec3)
-    """[level, j, i] lobe-mean sky radiance for the hemi-octahedral reflection texel."""
+    """[level, elevation j, azimuth i] lobe-mean sky radiance for the reflection direction
+    `lobe_direction` (over the sky's own radiance there for levels below `RATIO_ALPHA`)."""
+    radiance: wp.array2d(dtype=wp.vec3)
+    """The sky's own hemi-octahedral radiance table (the environment's)."""
     albedo: wp.array2d(dtype=float)
     """[level, j] directional albedo at mu_j = (j / (ALBEDO_MU - 1))^2."""
     alpha_max: float
@@ -125,27 +142,30 @@ def rough_albedo(lt: LobeTables, mu: float, alpha: float) -> float:
 
 
 @wp.func
-def _table_texel(m: int, d: wp.vec3):
-    """Continuous hemi-octahedral coordinates (x, y) in [0, m - 1] of direction ``d``."""
-    s = wp.abs(d[0]) + wp.abs(d[1]) + wp.abs(d[2])
-    px = d[0] / s
-    pz = d[2] / s
-    scale = 0.5 * float(m - 1)
-    x = wp.clamp((px + pz + 1.0) * scale, 0.0, float(m - 1))
-    y = wp.clamp((px - pz + 1.0) * scale, 0.0, float(m - 1))
-    return x, y
+def lobe_direction(j: int, i: int, ne: int, na: int):
+    """Reflection direction of the lobe table's texel (elevation j, azimuth i): r.y =
+    (j / (ne - 1))^2 (at least MU_MIN), azimuth 2 pi i / na from +X toward +Z."""
+    x = float(j) / float(ne - 1)
+    mu = wp.max(x * x, MU_MIN)
+    phi = 2.0 * wp.pi * float(i) / float(na)
+    c = wp.sqrt(1.0 - mu * mu)
+    return wp.vec3(c * wp.cos(phi), mu, c * wp.sin(phi))
 
 
 @wp.func
 def _bilinear_level(sky: wp.array3d(dtype=wp.vec3), level: int, x: float, y: float):
-    m = sky.shape[1]
-    i0 = wp.min(int(x), m - 2)
-    j0 = wp.min(int(y), m - 2)
-    fx = x - float(i0)
-    fy = y - float(j0)
-    top = wp.lerp(sky[level, j0, i0], sky[level, j0, i0 + 1], fx)
-    bottom = wp.lerp(sky[level, j0 + 1, i0], sky[level, j0 + 1, i0 + 1], fx)
-    return wp.lerp(top, bottom, fy)
+    """Bilinear in (elevation x, periodic azimuth y) of one level."""
+    ne = sky.shape[1]
+    na = sky.shape[2]
+    j0 = wp.min(int(x), ne - 2)
+    fx = x - float(j0)
+    i0 = int(y)
+    fy = y - float(i0)
+    i0 = i0 % na
+    i1 = (i0 + 1) % na
+    a = wp.lerp(sky[level, j0, i0], sky[level, j0, i1], fy)
+    b = wp.lerp(sky[level, j0 + 1, i0], sky[level, j0 + 1, i1], fy)
+    return wp.lerp(a, b, fx)
 
 
 @wp.func
@@ -154,9 +174,20 @@ def rough_sky(lt: LobeTables, r: wp.vec3, alpha: float):
     of Beckmann roughness ``alpha`` (trilinear in the table)."""
     levels = lt.sky.shape[0]
     i0, fa = _level_coord(lt, alpha, levels)
-    x, y = _table_texel(lt.sky.shape[1], r)
+    ne = lt.sky.shape[1]
+    na = lt.sky.shape[2]
+    x = wp.sqrt(wp.clamp(r[1] / wp.max(wp.length(r), 1.0e-20), 0.0, 1.0)) * float(ne - 1)
+    phi = wp.atan2(r[2], r[0])
+    if phi < 0.0:
+        phi = phi + 2.0 * wp.pi
+    y = wp.clamp(phi * (float(na) / (2.0 * wp.pi)), 0.0, float(na))
+    own = sky_lookup(lt.radiance, r)
     c0 = _bilinear_level(lt.sky, i0, x, y)
     c1 = _bilinear_level(lt.sky, i0 + 1, x, y)
+    if level_alpha(i0, levels, lt.alpha_max) < RATIO_ALPHA:
+        c0 = wp.cw_mul(c0, own)
+    if level_alpha(i0 + 1, levels, lt.alpha_max) < RATIO_ALPHA:
+        c1 = wp.cw_mul(c1, own)
     return wp.lerp(c0, c1, fa)
 
 
@@ -253,11 +284,9 @@ def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), eta: float, alpha_max:
     k, j, i = wp.tid()
     level = level0 + k
     levels = out.shape[0]
-    m = out.shape[1]
-    r = sky_table_direction(2.0 * float(i) / float(m - 1) - 1.0,
-                            2.0 * float(j) / float(m - 1) - 1.0)
+    r = lobe_direction(j, i, out.shape[1], out.shape[2])
     if level == 0:
-        out[level, j, i] = sky_lookup(sky_table, r)
+        out[level, j, i] = wp.vec3(1.0)
         return
     alpha = level_alpha(level, levels, alpha_max)
     mu = wp.max(r[1], MU_MIN)
@@ -273,10 +302,17 @@ def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), eta: float, alpha_max:
             if w > 0.0:
                 acc += sky_lookup(sky_table, l) * w
                 wsum += w
+    own = sky_lookup(sky_table, r)
+    mean = own
     if wsum > 0.0:
-        out[level, j, i] = acc / wsum
-    else:
-        out[level, j, i] = sky_lookup(sky_table, r)
+        mean = acc / wsum
+    if alpha < RATIO_ALPHA:
+        ratio = wp.vec3(1.0)
+        for c in range(3):
+            if own[c] > RADIANCE_MIN:
+                ratio[c] = mean[c] / own[c]
+        mean = ratio
+    out[level, j, i] = mean
 
 
 @wp.kernel
@@ -310,7 +346,8 @@ def _glitter_kernel(n: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
 
 
 def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
-                      size: int = LOBE_TABLE, levels: int = LOBE_LEVELS,
+                      elevations: int = LOBE_ELEVATIONS, azimuths: int = LOBE_AZIMUTHS,
+                      levels: int = LOBE_LEVELS,
                       mu_count: int = ALBEDO_MU, alpha_max: float = ALPHA_MAX,
                       samples: int = BUILD_SAMPLES, albedo_samples: int = ALBEDO_SAMPLES,
                       threads: int = 1) -> LobeTables:
@@ -323,8 +360,9 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
     device = wp.get_device(device)
     lt = LobeTables()
     lt.alpha_max = float(alpha_max)
+    lt.radiance = sky_table
     lt.albedo = wp.empty((levels, mu_count), dtype=float, device=device)
-    lt.sky = wp.empty((levels, size, size), dtype=wp.vec3, device=device)
+    lt.sky = wp.empty((levels, elevations, azimuths), dtype=wp.vec3, device=device)
     wp.launch(rough_albedo_table, dim=(levels, mu_count),
               inputs=[float(eta), float(alpha_max), int(albedo_samples), lt.albedo],
               device=device)
@@ -333,7 +371,7 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
 
     def part(lo: int, hi: int) -> None:
         if hi > lo:
-            wp.launch(rough_sky_table, dim=(hi - lo, size, size),
+            wp.launch(rough_sky_table, dim=(hi - lo, elevations, azimuths),
                       inputs=[sky_table, float(eta), float(alpha_max), int(samples), lo,
                               lt.sky], device=device)
 
@@ -399,6 +437,7 @@ def sun_slope_variance(angular_radius: float) -> float:
     return math.tan(angular_radius) ** 2 / 16.0
 
 
-__all__ = ["ALPHA_MAX", "LOBE_LEVELS", "LOBE_TABLE", "LobeTables", "build_lobe_tables",
-           "glitter", "glitter_np", "lookup_np", "reflected_sky", "reflected_sky_np",
-           "rough_albedo", "rough_sky", "sun_slope_variance", "view_alpha"]
+__all__ = ["ALPHA_MAX", "LOBE_AZIMUTHS", "LOBE_ELEVATIONS", "LOBE_LEVELS", "LobeTables",
+           "build_lobe_tables", "glitter", "glitter_np", "lobe_direction", "lookup_np",
+           "reflected_sky", "reflected_sky_np", "rough_albedo", "rough_sky",
+           "sun_slope_variance", "view_alpha"]
