@@ -19,8 +19,17 @@ the worker count, because every frame is computed the same way wherever it runs.
   `connect_timeout` seconds: the port must accept (refused is said at once), answer
   Dask's handshake and say it is a scheduler; anything else is one `SchedulerError`.
 
+A task may come in two stages (`Staged`): ``produce(item)``, the computation, and
+``finish(produced)``, its tail (writing the frame's files). The serial backend then
+runs ``finish`` of item i on one writer thread while this thread produces item i + 1,
+so the write and encode of a frame overlap the next frame's render; at most `depth`
+produced items wait for the writer (memory stays bounded), results come in item
+order, and on an error or an interrupt the writer finishes the item it holds (whole
+files) and takes no other. Other backends call the task whole (``task(item)``).
+
 `observe(callback)` reports, for every item that finishes, ``callback(item, seconds)``
-with the seconds the task took where it ran (a per-frame timing for reports).
+with the seconds the task took where it ran (a per-frame timing for reports; for a
+staged task, produce plus finish).
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 DEFAULT_CONNECT_TIMEOUT = 10.0
 """Seconds to reach an existing Dask scheduler and check that it is one [s]."""
@@ -143,13 +153,47 @@ class _Timed:
         return item, time.perf_counter() - t0, result
 
 
+@runtime_checkable
+class Staged(Protocol):
+    """A task in two stages: ``task(item) == task.finish(task.produce(item))``."""
+
+    def produce(self, item): ...
+
+    def finish(self, produced): ...
+
+    def __call__(self, item): ...
+
+
+@dataclass(frozen=True)
+class _TimedStaged:
+    """`_Timed` of a `Staged` task, keeping its stages: (item, seconds, result), the
+    seconds of produce plus finish."""
+
+    task: Staged
+
+    def produce(self, item):
+        t0 = time.perf_counter()
+        produced = self.task.produce(item)
+        return item, time.perf_counter() - t0, produced
+
+    def finish(self, produced):
+        item, seconds, p = produced
+        t0 = time.perf_counter()
+        result = self.task.finish(p)
+        return item, seconds + time.perf_counter() - t0, result
+
+    def __call__(self, item):
+        return self.finish(self.produce(item))
+
+
 def run(task: Callable, items: Iterable, plan: Plan) -> Iterator:
     """Apply `task` to every item, yielding results in completion order."""
     observer = _OBSERVER.get()
     if observer is None:
         yield from _run(task, items, plan)
         return
-    for item, seconds, result in _run(_Timed(task), items, plan):
+    timed = _TimedStaged(task) if isinstance(task, Staged) else _Timed(task)
+    for item, seconds, result in _run(timed, items, plan):
         observer(item, seconds)
         yield result
 
@@ -159,14 +203,83 @@ def _run(task: Callable, items: Iterable, plan: Plan) -> Iterator:
     if not items:
         return
     if plan.backend == "serial":
-        for it in items:
-            yield task(it)
+        if isinstance(task, Staged) and len(items) > 1 and STAGED_DEPTH > 0:
+            yield from _run_staged(task, items, STAGED_DEPTH)
+        else:
+            for it in items:
+                yield task(it)
     elif plan.backend == "threads":
         yield from _run_threads(task, items, plan)
     elif plan.backend == "processes":
         yield from _run_processes(task, items, plan)
     else:
         yield from _run_dask(task, items, plan)
+
+
+STAGED_DEPTH = 1
+"""Produced items that may wait for the writer thread of `_run_staged` [items]: with
+one, a frame is written while the next renders, and a third waits for neither; 0
+turns the writer thread off (each item whole in turn, for comparisons)."""
+
+
+def _run_staged(task: Staged, items: list, depth: int = 1) -> Iterator:
+    """`task.produce` of each item in this thread, `task.finish` on one writer thread,
+    results in item order. An error in either stage, an interrupt or a consumer that
+    stops early: nothing new is produced, the writer finishes the item it holds and
+    takes no other, and the error is raised here."""
+    import queue
+
+    todo: queue.Queue = queue.Queue(maxsize=depth)
+    done: queue.Queue = queue.Queue()
+    stop = threading.Event()
+    _END = object()
+
+    def writer() -> None:
+        while True:
+            produced = todo.get()
+            if produced is _END:
+                return
+            if stop.is_set():
+                continue  # drain without finishing: the run is ending
+            try:
+                done.put((True, task.finish(produced)))
+            except BaseException as e:  # noqa: BLE001 - raised in the consuming thread
+                stop.set()
+                done.put((False, e))
+
+    def take(block: bool):
+        ok, value = done.get(block=block)
+        if not ok:
+            raise value
+        return value
+
+    thread = threading.Thread(target=writer, name="oceanwarp-writer", daemon=True)
+    thread.start()
+    pending = 0  # produced, not yet yielded
+    try:
+        for it in items:
+            produced = task.produce(it)
+            while True:  # hand it over, yielding what the writer finished meanwhile
+                try:
+                    todo.put(produced, timeout=0.05)
+                    break
+                except queue.Full:
+                    while not done.empty():
+                        pending -= 1
+                        yield take(False)
+            pending += 1
+            while not done.empty():
+                pending -= 1
+                yield take(False)
+        while pending:
+            pending -= 1
+            yield take(True)
+    except BaseException:
+        stop.set()
+        raise
+    finally:
+        todo.put(_END)  # the writer ends after the item it holds (whole files)
+        thread.join()
 
 
 def _own_cache() -> None:

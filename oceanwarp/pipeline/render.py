@@ -238,13 +238,31 @@ class RenderTask(FrameTask):
         return FrameRenderer(cfg, device=self.device, threads=self.threads)
 
     def compute(self, fr: FrameRenderer, cfg, frame: int):
+        return self.finish((cfg, self.pixels(fr, frame)))
+
+    @staticmethod
+    def pixels(fr: FrameRenderer, frame: int) -> tuple:
+        """(frame, linear, display, metadata, passes): every array owned by the caller
+        (nothing the renderer reuses), so they may be written while the next renders."""
         linear = fr.linear(frame)
         passes = fr.passes(frame)
         display = fr.display(linear)
+        return frame, linear, display, fr.metadata(frame), passes
+
+    # The two stages of `scheduler.Staged`: in this process the scheduler writes frame i
+    # on a writer thread while frame i + 1 renders (identical files, see tests/
+    # test_sequence.py); a worker process or a Dask task calls the task whole.
+    def produce(self, frame: int) -> tuple:
+        """The frame's pixels and metadata, and the config to write them with."""
+        cfg, fr = self.state()
+        return cfg, self.pixels(fr, frame)
+
+    def finish(self, produced: tuple):
+        """The frame's files (a `FrameResult`), or with `gather` its pixels."""
+        cfg, pixels = produced
         if self.gather:
-            return frame, linear, display, fr.metadata(frame), passes
-        return write_frame(cfg, Path(self.out_dir), frame, linear, display, fr.metadata(frame),
-                           passes)
+            return pixels
+        return write_frame(cfg, Path(self.out_dir), *pixels)
 
 
 def write_frame(cfg: Config, out_dir: Path, frame: int, linear, display, meta,

@@ -42,12 +42,17 @@ class FrameTask:
         """The result of one frame."""
         raise NotImplementedError
 
-    def __call__(self, frame: int):
+    def state(self):
+        """(config, the state this worker keeps for it): the config validated again, the
+        state built on the first frame of this worker and kept for the next ones."""
         from oceanwarp.config import from_dict
         from oceanwarp.scheduler import worker_cache
 
         cfg = from_dict(self.config)
-        state = worker_cache(self.slot, self.cache_key(cfg), lambda: self.build(cfg))
+        return cfg, worker_cache(self.slot, self.cache_key(cfg), lambda: self.build(cfg))
+
+    def __call__(self, frame: int):
+        cfg, state = self.state()
         return self.compute(state, cfg, frame)
 
 
