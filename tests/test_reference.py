@@ -300,3 +300,20 @@ def test_render_integrator_reference_pipeline(tmp_path):
     with pytest.raises(oceanwarp.config.ConfigError, match="render.passes: render passes need"):
         oceanwarp.load_config("configs/default.yaml", [
             "render.integrator=reference", "render.passes=[depth]"])
+
+
+@pytest.mark.slow
+def test_kernels_compile_for_cuda(tmp_path):
+    """The reference module builds for CUDA (sm_90 PTX through NVRTC, no GPU needed): no
+    CPU-only construct in its kernels. 1-2 minutes on a 2-core host (slow)."""
+    import warp as wp
+
+    wp.init()
+    try:
+        paths = wp.compile_aot_module(ref.reference_kernel.module, arch=90,
+                                      module_dir=tmp_path, use_ptx=True)
+    except RuntimeError as e:
+        if "nvrtc" in str(e).lower():
+            pytest.skip(f"this Warp cannot compile CUDA here: {e}")
+        raise
+    assert paths and all(p.stat().st_size > 100_000 for p in paths)
