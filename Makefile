@@ -39,8 +39,12 @@ render: venv
 	$(BIN)/oceanwarp render configs/default.yaml -o out/default
 
 ## Benchmarks: ratios against peers measured in the same run; writes bench/results.json.
+## The Blender peers (Ocean modifier, Cycles) need .venv-blender: built here when this
+## machine has Python 3.11 (as CI does); without it they are skipped with a line saying so.
 bench: venv
-	$(BIN)/python bench/run.py --json bench/results.json
+	-@if python3 -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then \
+	  bash tools/setup_blender_venv.sh; fi
+	$(BIN)/python bench/run.py --json bench/results.json $(BENCH_ARGS)
 
 ## Re-bless every regression golden deliberately (refuses to run in CI).
 golden: venv

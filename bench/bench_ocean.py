@@ -9,7 +9,11 @@ config's default 4 past times over 3 s), default threads (all cores). In the sam
 round-robin with the frames so that load from other processes hits them alike, it times
 numpy.fft.ifft2 of a complex64 N x N array and reports each frame's cost in numpy ifft2
 calls of that N (the target: a 1-cascade frame without history within 8 calls). Each
-timing is the median, min and max of >= 5 runs, at a different t each run.
+timing is the median, min and max of >= 5 runs, at a different t each run. The peer at
+N = 256 and 1024: Blender's Ocean modifier evaluated with its mesh at the same N, in a
+subprocess of Blender's Python (bench/blender_peer.py), against the 1-cascade frame
+without history (displacement, normals, no foam, as the modifier computes), printed as
+the ratio oceanwarp / Blender; skipped with a line saying how to get it without bpy.
 `run(quick=False) -> dict` is what bench/run.py calls.
 """
 
@@ -22,8 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import peers  # noqa: E402  (bench/peers.py, beside this file)
+
 ROOT = Path(__file__).resolve().parent.parent
-SIZES = [256, 512]
+SIZES = [256, 512, 1024]
+BLENDER_SIZES = [256, 1024]
+"""N of the rows with Blender's Ocean modifier beside them (its grid is resolution^2)."""
 CASCADES = [1, 3]
 
 
@@ -82,6 +91,20 @@ def run(quick: bool = False) -> dict:
                       f"{r['median_ms']:>8.2f} [{r['min_ms']:6.2f}, {r['max_ms']:6.2f}] "
                       f"{t['numpy_ifft2_calls']:>13.2f}")
         results["sizes"][str(n)] = entry
+    skip = peers.skipped_line()
+    if skip:
+        print(skip)
+        return results
+    print("Blender's Ocean modifier (with mesh) vs oceanwarp's 1-cascade fields, no history")
+    results["blender"] = {}
+    for n in BLENDER_SIZES:
+        b = peers.blender_ocean(n, rounds)
+        ours = results["sizes"][str(n)]["cascades1_no_history"]["median_ms"]
+        b["ratio"] = ours / b["median_ms"]
+        results["blender"][str(n)] = b
+        print(f"  N={n:>5}: oceanwarp {ours:8.2f} ms, Blender {b['median_ms']:8.1f} ms "
+              f"[{b['min_ms']:.1f}, {b['max_ms']:.1f}] ({b['grid_side'] - 1}^2 grid): "
+              f"ratio {b['ratio']:.3f}")
     return results
 
 

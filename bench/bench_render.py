@@ -5,9 +5,13 @@ Usage: python bench/bench_render.py [--quick] [--json PATH]
 Renders configs/default.yaml (the FFT ocean of `oceanwarp.ocean.simulate` when it is
 importable, else an analytic frame) with the renderer's default thread count. Every
 timing is the median of >= 3 renders after a warm-up render (compile and allocation
-excluded), with min and max. Peers measured in the same run: one numpy.fft.ifft2 of
-512 x 512 complex64, and a minimal Warp kernel that writes every pixel of the image --
-absolute times on shared machines vary by ~30 %, ratios to same-run peers less.
+excluded), with min and max. The peer, measured in the same run at the same size and
+samples per pixel: a Blender Cycles CPU frame of a comparable ocean (bench/blender_peer.py:
+the Ocean modifier mesh, a glass water, a Nishita sky and a sun, every core), printed as
+the ratio oceanwarp / Cycles; without Blender's Python module the peer is skipped with a
+line saying how to get it (bench/peers.py). A minimal Warp kernel that writes every
+pixel of the image is the floor. Absolute times on shared machines vary by ~30 %,
+ratios to same-run peers less. --quick: 640x360 only, Cycles once per row.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import peers as peers_mod
 from timing import timed
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -42,12 +47,8 @@ def _frame(cfg):
     return analytic_frame(waves, patch_size=200.0, n=256), "analytic frame (16 sinusoids)"
 
 
-def _peers(width: int, height: int, repeats: int) -> dict:
+def _touch(width: int, height: int, repeats: int) -> dict:
     import warp as wp
-
-    x = (np.random.default_rng(0).standard_normal((512, 512))
-         + 1j * np.random.default_rng(1).standard_normal((512, 512))).astype(np.complex64)
-    fft = timed(lambda: np.fft.ifft2(x), max(repeats, 5))
 
     @wp.kernel
     def touch(out: wp.array2d(dtype=wp.vec3)):
@@ -57,8 +58,7 @@ def _peers(width: int, height: int, repeats: int) -> dict:
     out = wp.empty((height, width), dtype=wp.vec3, device="cpu")
     touch_t = timed(lambda: wp.launch(touch, dim=(height, width), inputs=[out], device="cpu"),
                      max(repeats, 5))
-    return {"numpy_ifft2_512_ms": fft["median_ms"], f"touch_{width}x{height}_ms":
-            touch_t["median_ms"]}
+    return {f"touch_{width}x{height}_ms": touch_t["median_ms"]}
 
 
 def run(quick: bool = False) -> dict:
@@ -71,14 +71,17 @@ def run(quick: bool = False) -> dict:
     base = load(ROOT / "configs" / "default.yaml")
     frame, source = _frame(base)
     repeats = 3 if quick else 5
-    cases = [(640, 360, 1), (1920, 1080, 1)] if quick else [
+    cases = [(640, 360, 1), (640, 360, 4)] if quick else [
         (w, h, s) for (w, h) in SIZES for s in SAMPLES]
-    peers = _peers(1920, 1080, repeats)
+    peers = _touch(1920, 1080, repeats)
     results = {"frame": source, "threads": None, "cases": [], "peers": peers}
-    print(f"frame: {source}; peers: numpy ifft2 512^2 {peers['numpy_ifft2_512_ms']:.2f} ms, "
-          f"touch 1920x1080 {peers['touch_1920x1080_ms']:.2f} ms")
+    skip = peers_mod.skipped_line()
+    if skip:
+        print(skip)
+    print(f"frame: {source}; floor: a kernel touching 1920x1080 "
+          f"{peers['touch_1920x1080_ms']:.2f} ms")
     print(f"{'size':>10} {'spp':>4} {'median ms':>10} {'min':>8} {'max':>8} {'ms/sample':>10} "
-          f"{'x ifft2':>8} {'march':>6} {'refine':>6}")
+          f"{'Cycles ms':>10} {'ratio':>6} {'march':>6} {'refine':>6}")
     for w, h, spp in cases:
         cfg = load(ROOT / "configs" / "default.yaml",
                    [f"render.width={w}", f"render.height={h}", f"render.samples={spp}"])
@@ -89,20 +92,23 @@ def run(quick: bool = False) -> dict:
         hits = r.hits()[..., 3] == 1
         march = float(steps[..., 0][hits].mean()) if hits.any() else 0.0
         refine = float(steps[..., 1][hits].mean()) if hits.any() else 0.0
+        cycles = None if skip else peers_mod.cycles_frame(w, h, spp, 1 if quick else 3)
         row = {"width": w, "height": h, "samples": spp, **t,
-               "ms_per_sample": t["median_ms"] / spp,
-               "ratio_to_numpy_ifft2_512": t["median_ms"] / peers["numpy_ifft2_512_ms"],
+               "ms_per_sample": t["median_ms"] / spp, "cycles": cycles,
+               "ratio_to_cycles": t["median_ms"] / cycles["median_ms"] if cycles else None,
                "mean_march_steps": march, "mean_refine_steps": refine}
         results["cases"].append(row)
+        peer = (f"{cycles['median_ms']:>10.0f} {row['ratio_to_cycles']:>6.3f}" if cycles
+                else f"{'-':>10} {'-':>6}")
         print(f"{w:>5}x{h:<4} {spp:>4} {t['median_ms']:>10.1f} {t['min_ms']:>8.1f} "
-              f"{t['max_ms']:>8.1f} {row['ms_per_sample']:>10.1f} "
-              f"{row['ratio_to_numpy_ifft2_512']:>8.1f} {march:>6.1f} {refine:>6.1f}")
+              f"{t['max_ms']:>8.1f} {row['ms_per_sample']:>10.1f} {peer} "
+              f"{march:>6.1f} {refine:>6.1f}")
     return results
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="1 spp only, 3 repeats")
+    ap.add_argument("--quick", action="store_true", help="640x360 only, 3 repeats")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args(argv)
     results = run(quick=args.quick)
