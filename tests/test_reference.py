@@ -217,13 +217,13 @@ def test_medium_reflectance_gordon():
 def test_scattering_body_is_blue_and_adds_light():
     """With the config's water (sea water and its chlorophyll) the flat mirror sea of the
     first test gets brighter than F x sky by its upwelling body, bluer than green and
-    green than red (clear water), a few per mille of the sky's irradiance."""
+    green than red (clear water; `optics.water_medium` may give red no scattering)."""
     cfg = _mirror_cfg()
     flat = _flat()
     base = ref.ReferenceRenderer(cfg, samples=32, seed=5, medium=ABSORBING).render(flat, 0.0)
     body = ref.ReferenceRenderer(cfg, samples=32, seed=5).render(flat, 0.0) - base
     mean = body.mean(axis=(0, 1))
-    assert mean[2] > mean[1] > mean[0] > 0.0, mean
+    assert mean[2] > mean[1] > mean[0] >= 0.0, mean  # clear water's red: none or hardly any
 
 
 # ----------------------------------------------------------------------------- estimator
