@@ -177,3 +177,23 @@ def test_a_low_sun_reddens(atm):
 def test_solar_spectrum_is_scaled_to_e0():
     assert luminance(A.solar_spectrum()) == pytest.approx(1.0, rel=1e-9)
     assert A.turbidity_of_visibility(30.0) == pytest.approx(2.47, abs=0.05)
+
+
+@pytest.mark.parametrize("module", ["atmosphere", "environment"])
+def test_kernels_compile_for_cuda(module, tmp_path):
+    """The sky's kernels build for CUDA (sm_90 PTX through NVRTC, no GPU needed): no
+    CPU-only construct in them (about 5 s here)."""
+    import warp as wp
+
+    from oceanwarp.render import environment
+
+    kernel = {"atmosphere": A.transmittance_table,
+              "environment": environment.preetham_sky_table}[module]
+    try:
+        paths = wp.compile_aot_module(kernel.module, arch=90, module_dir=tmp_path,
+                                      use_ptx=True)
+    except RuntimeError as e:
+        if "nvrtc" in str(e).lower():
+            pytest.skip(f"this Warp cannot compile CUDA here: {e}")
+        raise
+    assert paths and all(p.stat().st_size > 50_000 for p in paths)
