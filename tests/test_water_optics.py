@@ -64,12 +64,19 @@ def test_henyey_greenstein_backscatter_matches_quadrature():
     assert float(optics.henyey_greenstein_backscatter(g)) == pytest.approx(0.01, rel=1e-9)
 
 
+def _band_scattering(m):
+    """The channel means of b (`band_average_rgb`) before the equivalent scaling."""
+    k = np.asarray(m.scattering_scale)
+    return np.divide(m.scattering, k, out=np.full(3, np.nan), where=k > 0.0)
+
+
 def test_water_medium_pure_sea_water_is_the_pure_water_fit():
     m = optics.water_medium(Water(chlorophyll=0.0))
     np.testing.assert_allclose(m.absorption, optics.effective_absorption_rgb(), rtol=1e-12)
     assert m.molecular_fraction == (1.0, 1.0, 1.0)
-    # Blue scatters most: b_w ~ lambda^-4.32.
-    assert m.scattering[2] > m.scattering[1] > m.scattering[0] > 0.0
+    # Blue scatters most in the channel means: b_w ~ lambda^-4.32.
+    band = _band_scattering(m)
+    assert band[2] > band[1] > band[0] > 0.0
     np.testing.assert_allclose(m.backscattering, 0.5 * np.array(m.scattering), rtol=1e-12)
 
 
@@ -78,18 +85,62 @@ def test_water_medium_with_chlorophyll():
     # Chlorophyll absorbs blue (and the CDOM with it): blue's absorption rises most.
     assert rich.absorption[2] > 10 * clear.absorption[2]
     assert rich.absorption[0] == pytest.approx(clear.absorption[0], rel=0.05)  # red: water
-    assert all(r > 10 * c for r, c in zip(rich.scattering, clear.scattering, strict=True))
+    # Particles scatter: G and B (the channels whose body is in the gamut) gain > 10x.
+    assert all(rich.scattering[c] > 10 * clear.scattering[c] for c in (1, 2))
     for m in (clear, rich):
         assert all(0.0 < f < 1.0 for f in m.molecular_fraction)
         assert all(0.9 < g < 1.0 for g in m.particle_g)
         for g, r in zip(m.particle_g, m.particle_backscatter_ratio, strict=True):
             assert float(optics.henyey_greenstein_backscatter(g)) == pytest.approx(r)
-        assert all(c > a for c, a in zip(m.extinction, m.absorption, strict=True))
+        assert all(m.extinction[c] > m.absorption[c] for c in (1, 2))
 
 
-def test_absorption_override_is_kept():
-    m = optics.water_medium(Water(absorption=(0.5, 0.1, 0.05), chlorophyll=1.0))
+@pytest.mark.parametrize("chl", [0.0, 0.05, 0.3, 1.0, 5.0])
+def test_rgb_equivalent_medium_has_the_spectral_body(chl):
+    # The medium's own Gordon body (what the fast path renders and the reference's RGB
+    # transport reproduces, tests/test_fast_vs_reference_body.py) is the spectrally
+    # integrated one to 1e-9, with the phase functions of the channel means kept.
+    w = Water(chlorophyll=chl)
+    m = optics.water_medium(w)
+    spectral = optics.water_body_rrs_spectral_rgb(w)
+    np.testing.assert_allclose(m.body_rrs, spectral, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(optics.water_body_rrs_rgb(w), spectral, rtol=1e-9, atol=1e-15)
+    # b and b_b scale together: the backscattering ratio is the channel means' one.
+    k = np.asarray(m.scattering_scale)
+    a, b, bb = optics.water_iops_spectral(WL, chl)
+    band_b = optics.band_average_rgb(WL, b, (WL, a))
+    band_bb = optics.band_average_rgb(WL, bb, (WL, a))
+    np.testing.assert_allclose(m.scattering, k * band_b, rtol=1e-6)
+    np.testing.assert_allclose(m.backscattering, k * band_bb, rtol=1e-6)
+    if chl >= 0.05:
+        # Gordon's rrs of the channel means is 22-28 % too bright for clear water
+        # (Jensen: rrs(u) of the means is not the mean of rrs(u)), within 6 % of the
+        # spectral body from Chl 0.3 on: the scale on G and B stays in [0.7, 1.1].
+        assert np.all((k[1:] > 0.7) & (k[1:] < 1.1)), k
+
+
+def test_gordon_inverse():
+    u = np.array([0.0, 1e-4, 0.01, 0.1, 0.5, 0.9])
+    np.testing.assert_allclose(optics.gordon_u(optics.gordon_body_rrs(u)), u, rtol=1e-12,
+                               atol=1e-15)
+    with pytest.raises(ValueError, match="body rrs"):
+        optics.gordon_u(np.array([0.3]))  # brighter than a body with no absorption
+
+
+def test_absorption_override_is_kept_and_the_body_follows_it():
+    w = Water(absorption=(0.5, 0.1, 0.05), chlorophyll=1.0)
+    m = optics.water_medium(w)
     assert m.absorption == (0.5, 0.1, 0.05)
+    # The equivalent scattering is the water's own: the override changes a alone, so
+    # the body is Gordon's of (override a, the same b_b), darker where a grew.
+    plain = optics.water_medium(Water(chlorophyll=1.0))
+    assert m.backscattering == plain.backscattering
+    bb = np.array(m.backscattering)
+    np.testing.assert_allclose(optics.water_body_rrs_rgb(w),
+                               optics.gordon_body_rrs(bb / (np.array(m.absorption) + bb)),
+                               rtol=1e-12)
+    # a: green 0.1 > 0.066 /m (darker), blue 0.05 < 0.061 /m (brighter).
+    assert m.body_rrs[1] < plain.body_rrs[1] and m.body_rrs[2] > plain.body_rrs[2]
 
 
 def test_bad_chlorophyll_is_refused():

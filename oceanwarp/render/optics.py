@@ -398,6 +398,14 @@ def henyey_greenstein_g(backscatter_ratio: float) -> float:
 class WaterMedium:
     """The water as a homogeneous medium, per linear-sRGB channel (band-effective values).
 
+    An RGB-equivalent medium of the spectral water: its absorption reproduces the spectral
+    transmittance over 0-10 m (`effective_absorption_rgb`) and its scattering the spectral
+    body colour (`water_body_rrs_rgb`): the channel means of b and b_b (`band_average_rgb`)
+    are scaled per channel by ``scattering_scale`` so that Gordon et al.'s (1988) rrs of
+    the channel's u = b_b / (a + b_b), with Lee et al.'s (2002) returning light, equals the
+    spectrally integrated one (`_equivalent_scattering`). Both the fast path's body and the
+    reference integrator's transport read these numbers.
+
     Scattering is a mixture: a fraction ``molecular_fraction`` of ``scattering`` has the
     molecular phase function p_w(psi) ~ 1 + 0.835 cos^2 psi (symmetric, Morel 1974); the
     rest is particle scattering with backscattering ratio ``particle_backscatter_ratio``,
@@ -419,6 +427,9 @@ class WaterMedium:
     """b_bp / b_p of the particles [1] (0 when there are none)."""
     particle_g: tuple[float, float, float]
     """Henyey-Greenstein asymmetry of the particles matching that ratio [1]."""
+    scattering_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """The factor k on the channel means of b and b_b that makes the RGB body the spectral
+    one [1] (the phase functions keep their shape)."""
     molecular_anisotropy: float = MOLECULAR_PHASE_ANISOTROPY
     """The 0.835 of p_w(psi) ~ 1 + 0.835 cos^2 psi [1]."""
 
@@ -426,6 +437,14 @@ class WaterMedium:
     def extinction(self) -> tuple[float, float, float]:
         """c = a + b [1/m]."""
         return tuple(a + b for a, b in zip(self.absorption, self.scattering, strict=True))
+
+    @property
+    def body_rrs(self) -> np.ndarray:
+        """L_u(0-) / E_d(0-) [1/sr] of the optically deep body: `gordon_body_rrs` of the
+        channels' u = b_b / (a + b_b)."""
+        a = np.asarray(self.absorption, dtype=np.float64)
+        bb = np.asarray(self.backscattering, dtype=np.float64)
+        return gordon_body_rrs(np.where(a + bb > 0.0, bb / np.maximum(a + bb, 1e-30), 0.0))
 
 
 @functools.lru_cache(maxsize=8)
@@ -483,12 +502,31 @@ def _water_medium(chl: float, cdom_ratio: float, override: tuple | None) -> Wate
     bp_rgb = b_rgb - bw_rgb
     ratio = np.where(bp_rgb > 0.0, bbp_rgb / np.maximum(bp_rgb, 1e-30), 0.0)
     g = tuple(henyey_greenstein_g(r) if r > 0.0 else 0.0 for r in ratio)
+    # The equivalent scattering is fitted against the constituents' own absorption fit,
+    # so that the ``water.absorption`` override changes a alone (and the body with it).
+    fitted = (effective_absorption_rgb() if chl == 0.0 else
+              _effective_absorption(tuple(float(x) for x in DEFAULT_FIT_DEPTHS_M), key))
+    k = _equivalent_scattering(fitted, bb_rgb, _body_rrs_rgb(chl, cdom_ratio))
     as_t = lambda x: tuple(float(v) for v in x)  # noqa: E731
     return WaterMedium(
-        chlorophyll=chl, absorption=as_t(absorption), scattering=as_t(b_rgb),
-        backscattering=as_t(bb_rgb), molecular_fraction=as_t(bw_rgb / b_rgb),
-        particle_backscatter_ratio=as_t(ratio), particle_g=g,
+        chlorophyll=chl, absorption=as_t(absorption), scattering=as_t(k * b_rgb),
+        backscattering=as_t(k * bb_rgb), molecular_fraction=as_t(bw_rgb / b_rgb),
+        particle_backscatter_ratio=as_t(ratio), particle_g=g, scattering_scale=as_t(k),
     )
+
+
+def _equivalent_scattering(a_rgb, bb_rgb, body_rgb) -> np.ndarray:
+    """Per channel the k >= 0 with `gordon_body_rrs`(k b_b / (a + k b_b)) = ``body_rgb``:
+    the u that Gordon's quadratic and Lee's return give the spectral body (`gordon_u`),
+    then b_b' = u a / (1 - u). Jensen's inequality and the channel weights make the
+    spectral body 22-28 % darker than Gordon's rrs of the channel means for clear water
+    (Chl 0.05, G and B), within 3 % of it for Chl 0.3-5; the red of clear water's body
+    lies outside the sRGB gamut (0 after clipping), so its k is 0."""
+    a = np.asarray(a_rgb, dtype=np.float64)
+    bb = np.asarray(bb_rgb, dtype=np.float64)
+    u = gordon_u(np.asarray(body_rgb, dtype=np.float64))
+    want = u * a / (1.0 - u)
+    return np.where(bb > 0.0, want / np.maximum(bb, 1e-30), 0.0)
 
 
 def water_medium(water_cfg) -> WaterMedium:
@@ -497,7 +535,8 @@ def water_medium(water_cfg) -> WaterMedium:
 
     Absorption: the single-exponential fit of the spectral transmittance over 0-10 m, as
     `effective_absorption_rgb` (exactly it for pure sea water); scattering and
-    backscattering: the channel means of `band_average_rgb`.
+    backscattering: the channel means of `band_average_rgb` times the per-channel
+    ``scattering_scale`` that makes the RGB medium's body the spectral body (`WaterMedium`).
     """
     override = getattr(water_cfg, "absorption", None)
     key = None if override is None else tuple(float(x) for x in override)
@@ -524,6 +563,26 @@ LEE_2002_INTERNAL_REFLECTION = 1.7
 """The 1.7 of Rrs = 0.52 rrs / (1 - 1.7 rrs) [sr] (Lee et al. 2002)."""
 LEE_2002_TRANSMISSION = 0.52
 """The 0.52 of Rrs = 0.52 rrs / (1 - 1.7 rrs) [1] (Lee et al. 2002)."""
+
+
+def gordon_body_rrs(u) -> np.ndarray:
+    """L_u(0-) / E_d(0-) [1/sr] of a deep body with u = b_b / (a + b_b) [1]: Gordon et al.'s
+    (1988) rrs = 0.0949 u + 0.0794 u^2 with the returning light 1 / (1 - 1.7 rrs) of Lee
+    et al. (2002)."""
+    u = np.asarray(u, dtype=np.float64)
+    rrs = GORDON_1988_L1 * u + GORDON_1988_L2 * u * u
+    return rrs / (1.0 - LEE_2002_INTERNAL_REFLECTION * rrs)
+
+
+def gordon_u(body_rrs) -> np.ndarray:
+    """The inverse of `gordon_body_rrs`: the u in [0, 1) of a body L_u(0-) / E_d(0-) [1/sr]
+    (rrs = x / (1 + 1.7 x), then the positive root of 0.0794 u^2 + 0.0949 u = rrs)."""
+    x = np.asarray(body_rrs, dtype=np.float64)
+    if np.any(x < 0.0) or np.any(x >= gordon_body_rrs(1.0)):
+        raise ValueError(f"body rrs must be in [0, {float(gordon_body_rrs(1.0)):.4f}) /sr, got {x}")
+    rrs = x / (1.0 + LEE_2002_INTERNAL_REFLECTION * x)
+    l1, l2 = GORDON_1988_L1, GORDON_1988_L2
+    return 2.0 * rrs / (l1 + np.sqrt(l1 * l1 + 4.0 * l2 * rrs))
 
 
 def water_rrs_spectral(wavelengths_nm, chlorophyll: float, cdom_ratio: float = 0.2,
@@ -554,15 +613,25 @@ def _body_rrs_rgb(chl: float, cdom_ratio: float) -> np.ndarray:
     return np.clip(rgb, 0.0, None)
 
 
-def water_body_rrs_rgb(water_cfg) -> np.ndarray:
-    """Linear-sRGB L_u(0-) / E_d(0-) [1/sr] of the optically deep body under daylight.
+def water_body_rrs_spectral_rgb(water_cfg) -> np.ndarray:
+    """Linear-sRGB L_u(0-) / E_d(0-) [1/sr] of the optically deep body under daylight,
+    computed spectrally.
 
     The spectrum rrs(lambda) / (1 - 1.7 rrs(lambda)) (`water_rrs_spectral`, Gordon et al.
     1988 and Lee et al. 2002) is a reflectance: integrated under D65 against the CIE 1931
     observer and turned into linear sRGB with colour-science (a white of 1 sr^-1 gives
-    (1, 1, 1)). The renderer multiplies it by the irradiance that enters the water. The
-    ``water.absorption`` override does not change it (it is a per-channel Beer-Lambert
+    (1, 1, 1)). The ``water.absorption`` override does not enter (it is a per-channel
     coefficient, not a spectrum).
     """
     chl = _chlorophyll(getattr(water_cfg, "chlorophyll", 0.0))
     return _body_rrs_rgb(chl, float(getattr(water_cfg, "cdom_ratio", 0.2))).copy()
+
+
+def water_body_rrs_rgb(water_cfg) -> np.ndarray:
+    """L_u(0-) / E_d(0-) [1/sr] of the optically deep body, per linear-sRGB channel, as
+    the renderer uses it: `WaterMedium.body_rrs` of `water_medium` (Gordon's rrs of the
+    RGB-equivalent medium), which is `water_body_rrs_spectral_rgb` exactly unless
+    ``water.absorption`` overrides the absorption (then the body follows the override).
+    The renderer multiplies it by the irradiance that enters the water.
+    """
+    return water_medium(water_cfg).body_rrs

@@ -180,7 +180,7 @@ class ShadeParams:
     """a + b_b of the water [1/m]: the Beer-Lambert coefficient of the body's light along
     the column (forward-scattered light goes on; Gordon's quasi-single scattering)."""
     body_rrs: wp.vec3
-    """L_u(0-) / (n^2 E_d(0-)) of the optically deep body [1/sr] (`optics.water_body_rrs_rgb`)."""
+    """L_u(0-) / (n^2 E_d(0-)) of the optically deep body [1/sr] (`optics.WaterMedium.body_rrs`)."""
     body_mu_sun: float
     """Cosine of the refracted sun under water [1]."""
     body_mu_sky: float
@@ -740,7 +740,7 @@ class Renderer:
         medium = optics.water_medium(w)
         absorption = np.asarray(medium.absorption, dtype=np.float64)
         attenuation = absorption + np.asarray(medium.backscattering, dtype=np.float64)
-        body_rrs = optics.water_body_rrs_rgb(w) / float(w.ior) ** 2
+        body_rrs = medium.body_rrs / float(w.ior) ** 2  # the reference's medium too
         mu_sun_w = math.sqrt(max(1.0 - (1.0 - sun_mu**2) / float(w.ior) ** 2, 0.0))
         return (sun_fresnel, absorption, attenuation, body_rrs, mu_sun_w,
                 _refracted_sky_cosine(float(w.ior)))
