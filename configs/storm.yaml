@@ -20,7 +20,6 @@ sun:
   azimuth: -60.0
   intensity: 0.6
 sky:
-  turbidity: 5.0      # preetham only
   aerosol: 12.0        # visibility [km]: turbidity 5 (was fog_density: 8.0e-5)
 output:
   dir: out/storm

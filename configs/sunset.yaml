@@ -11,7 +11,7 @@ sun:
   azimuth: -90.0
   temperature: 3200.0
 sky:
-  turbidity: 4.0
+  aerosol: 15.4        # visibility [km]: about Preetham turbidity 4
 render:
   exposure: 0.5
 output:

@@ -251,7 +251,9 @@ class Sun(Strict):
         -90.0, "Sun azimuth [deg] from +X toward +Z (-90 is straight ahead of the default "
         "camera, which looks toward -Z).", ge=-360, le=360,
     )
-    temperature: StrictFloat = F(5778.0, "Blackbody temperature of the sun's colour [K].",
+    temperature: StrictFloat = F(5778.0, "Blackbody temperature of the sun's colour for "
+                                 "sky.model: preetham [K] (the physical sun is the ASTM "
+                                 "G-173 spectrum through the atmosphere).",
                            ge=1000.0, le=40000.0)
     intensity: StrictFloat = F(1.0, "Sun irradiance multiplier [relative].", ge=0.0, le=1000.0)
     angular_diameter: StrictFloat = F(0.53, "Apparent diameter of the sun disk [deg].", gt=0.0,
@@ -294,6 +296,16 @@ class Sky(Strict):
         "[1/m]; null is 2e-5. The physical model's haze comes from sky.aerosol.",
         ge=0.0, le=1.0,
     )
+
+    @field_validator("turbidity")
+    @classmethod
+    def _turbidity_only_preetham(cls, value, info):
+        if info.data.get("model") == SkyModelType.physical:
+            raise ValueError(
+                "only for sky.model: preetham; the physical sky's aerosol load is "
+                "sky.aerosol (visibility [km]; about turbidity 2.5 -> 30, 4 -> 15.4, "
+                "6 -> 9.4, 8 -> 6.8)")
+        return value
 
     @field_validator("fog_density")
     @classmethod

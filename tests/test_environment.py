@@ -177,6 +177,20 @@ def test_fog_density_is_refused_under_the_physical_model(tmp_path):
     assert config.load(path).sky.fog_density == 0.001
 
 
+def test_turbidity_is_refused_under_the_physical_model(tmp_path):
+    # Turbidity is the Preetham fit's parameter: under the physical sky it would do
+    # nothing, so setting it there is an error that names the key that does the job.
+    path = tmp_path / "hazy.yaml"
+    path.write_text("sky:\n  turbidity: 4.0\n")
+    with pytest.raises(config.ConfigError) as err:
+        config.load(path)
+    msg = str(err.value)
+    assert "hazy.yaml:2" in msg and "sky.turbidity" in msg and "sky.aerosol" in msg
+    assert "\n" not in msg.strip()
+    path.write_text("sky:\n  model: preetham\n  turbidity: 4.0\n")
+    assert config.load(path).sky.turbidity == 4.0
+
+
 def test_a_new_sun_reuses_the_constituents_tables(physical):
     # Transmittance and multiple scattering depend only on the air: a second sun
     # position with the same sky.* reuses them and builds only its sky and haze tables.

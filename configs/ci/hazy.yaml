@@ -5,7 +5,6 @@ seed: 23
 ocean:
   resolution: 128
 sky:
-  turbidity: 8.0      # preetham only
   aerosol: 2.0         # visibility [km] = 3.912 / 0.002 (was fog_density: 0.002)
 sun:
   elevation: 40.0

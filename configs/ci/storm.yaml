@@ -10,7 +10,7 @@ ocean:
     threshold: 0.5
     coverage: 1.5
 sky:
-  turbidity: 6.0
+  aerosol: 9.4        # visibility [km]: about Preetham turbidity 6
 sun:
   elevation: 35.0
 camera:

@@ -11,7 +11,7 @@ water:
   sss_crest: 4.0
   sss_height_scale: 0.5
 sky:
-  turbidity: 4.0
+  aerosol: 15.4        # visibility [km]: about Preetham turbidity 4
 camera:
   position: [0.0, 4.0, 0.0]
   look_at: [0.0, 3.0, -100.0]
