@@ -473,6 +473,7 @@ class RenderPass(StrEnum):
     motion = "motion"
     foam_coverage = "foam_coverage"
     object_id = "object_id"
+    samples = "samples"
 
 
 def _ocio_check(check, *args):
@@ -536,7 +537,16 @@ class Ocio(Strict):
 class Render(Strict):
     width: StrictInt = F(1280, "Image width [px].", ge=1, le=16384)
     height: StrictInt = F(720, "Image height [px].", ge=1, le=16384)
-    samples: StrictInt = F(1, "Samples per pixel [1].", ge=1, le=1024)
+    samples: StrictInt = F(1, "Samples per pixel [1]; with render.adaptive the most a pixel "
+                           "gets.", ge=1, le=1024)
+    adaptive: StrictBool = F(True, "Adaptive sampling: every pixel is shaded once at its "
+                             "centre, and only pixels near an edge of that image (contrast "
+                             "above render.adaptive_threshold, another object) get all "
+                             "render.samples samples; false samples every pixel alike.")
+    adaptive_threshold: StrictFloat = F(
+        0.03, "Contrast between neighbouring pixels' tonemapped luminance sqrt(y / (1 + y)) "
+        "(y the exposed luminance) above which adaptive sampling refines them [1].",
+        ge=0.0, le=1.0)
     filter: Filter = F(Filter.box, "Pixel reconstruction filter.")
     filter_width: StrictFloat = F(1.0, "Gaussian filter standard deviation [px].", gt=0.0, le=4.0)
     exposure: StrictFloat = F(0.0, "Exposure over a sunny-16 daylight camera (EV100 = 15, about "
@@ -589,7 +599,8 @@ class Render(Strict):
     passes: list[RenderPass] = F(
         [], "EXR layers beside the beauty [names]: light passes sky, reflection, specular, "
         "transmission, foam, objects, fog (they sum to the beauty) and data passes depth, "
-        "position, normal, motion, foam_coverage, object_id; see README, Render passes.")
+        "position, normal, motion, foam_coverage, object_id, samples; see README, Render "
+        "passes.")
 
     @field_validator("ocio")
     @classmethod

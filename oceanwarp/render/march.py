@@ -582,7 +582,7 @@ def group_beam_func(lanes: int):
 
 
 @functools.cache
-def beam_kernel(lanes: int, cascades: int):
+def beam_kernel(lanes: int, cascades: int, listed: bool = False):
     """The CPU beams of the march: ``BEAMS`` neighbouring groups of ``lanes`` rays per thread.
 
     Each group's middle ray marches for all its lanes while the surface is far: its gap is
@@ -594,6 +594,11 @@ def beam_kernel(lanes: int, cascades: int):
     (blocks = ceil(groups / BEAMS)). Writes ``beams[row, group]`` (`BeamVec`: where the
     beam stopped, its last sample, its step count, -1 steps where there was no beam) and,
     with objects, ``object_hits`` for every pixel, which `march_kernel` then reads.
+
+    ``listed``: the groups are not whole rows but the entries row * groups + group of
+    ``group_list`` (sorted, adaptive sampling's refined groups), ``BEAMS`` consecutive
+    entries per thread, each beam with its own row; every beam's arithmetic is the same
+    as in the rows' kernel, so a listed group's beam is bit-identical to its row's.
     """
     BeamF = wp.types.vector(length=BEAMS, dtype=wp.float32)
     BeamI = wp.types.vector(length=BEAMS, dtype=wp.int32)
@@ -615,23 +620,43 @@ def beam_kernel(lanes: int, cascades: int):
         sky_rows: wp.array(dtype=wp.int32),
         beams: wp.array2d(dtype=BeamVec),
         object_hits: wp.array2d(dtype=wp.vec2),
+        group_list: wp.array(dtype=wp.int32),
     ):
         tid = wp.tid()
         groups = (cam.width + wp.static(lanes) - 1) // wp.static(lanes)
         blocks = (groups + wp.static(BEAMS) - 1) // wp.static(BEAMS)
         row = row0 + (tid // blocks) * row_step
-        if sky_rows[row] != 0:
-            return
+        if wp.static(not listed):
+            if sky_rows[row] != 0:
+                return
         g0 = (tid % blocks) * wp.static(BEAMS)
         o = cam.origin
         side = mp.side
         scale = march_scale(fields, mp)
         footprint = cam.pixel_angle
+        # Each beam's row and group, and whether it is one (a group of the row, or an
+        # entry of the list outside the rows that only see the sky).
+        b_row = BeamI()
+        b_g = BeamI()
+        b_on = BeamI()
+        for j in range(wp.static(BEAMS)):
+            if wp.static(listed):
+                n_list = group_list.shape[0]
+                idx = tid * wp.static(BEAMS) + j
+                e = group_list[wp.min(idx, n_list - 1)]
+                b_row[j] = e // groups
+                b_g[j] = e % groups
+                b_on[j] = int(idx < n_list) & int(sky_rows[e // groups] == 0)
+            else:
+                b_row[j] = row
+                b_g[j] = wp.min(g0 + j, groups - 1)
+                b_on[j] = int(g0 + j < groups)
 
         # Set-up, a group at a time (written out, read back below as vectors).
-        for g in range(g0, wp.min(g0 + wp.static(BEAMS), groups)):
-            beams[row, g] = group_beam(cam, sp, mp, objects, object_count, object_hits, row,
-                                       g, sample)
+        for j in range(wp.static(BEAMS)):
+            if b_on[j] != 0:
+                beams[b_row[j], b_g[j]] = group_beam(cam, sp, mp, objects, object_count,
+                                                     object_hits, b_row[j], b_g[j], sample)
 
         # The beams' state as vectors (lanes past the row's end stay idle).
         live = BeamI()
@@ -644,8 +669,8 @@ def beam_kernel(lanes: int, cascades: int):
         sy = BeamF()
         h2 = BeamF()  # |d_xz|^2 of the middle ray
         for j in range(wp.static(BEAMS)):
-            b = beams[row, wp.min(g0 + j, groups - 1)]
-            live[j] = int(g0 + j < groups) & int(b[B_STEPS] >= 0.0)
+            b = beams[b_row[j], b_g[j]]
+            live[j] = b_on[j] & int(b[B_STEPS] >= 0.0)
             t_b[j] = b[B_T]
             t_end[j] = b[B_T_END]
             cx[j] = b[B_DX]
@@ -697,8 +722,8 @@ def beam_kernel(lanes: int, cascades: int):
                 live[j] = go
 
         for j in range(wp.static(BEAMS)):
-            if g0 + j < groups:
-                b = beams[row, g0 + j]
+            if b_on[j] != 0:
+                b = beams[b_row[j], b_g[j]]
                 if b[B_STEPS] >= 0.0:
                     b[B_T] = t_b[j]
                     b[B_UX] = ubx[j]
@@ -710,13 +735,13 @@ def beam_kernel(lanes: int, cascades: int):
                     b[B_UXQ] = ux_q[j]
                     b[B_UZQ] = uz_q[j]
                     b[B_STEPS] = float(steps[j])
-                    beams[row, g0 + j] = b
+                    beams[b_row[j], b_g[j]] = b
 
     return beam
 
 
 @functools.cache
-def march_kernel(lanes: int, cascades: int):
+def march_kernel(lanes: int, cascades: int, listed: bool = False):
     """The primary-ray kernel marching ``lanes`` neighbouring pixels per thread.
 
     Specialised at compile time for the lane count and the number of march cascades.
@@ -736,6 +761,9 @@ def march_kernel(lanes: int, cascades: int):
     in vector registers and the core overlaps their sample latencies; between them, a
     branchy pass confirms the rare crossings. A lane that brackets early refines while
     the others still march.
+
+    ``listed``: thread ``tid`` marches the group ``group_list[tid]`` (row * groups + group;
+    adaptive sampling's refined groups), with the same arithmetic as the rows' kernel.
     """
     LaneF = wp.types.vector(length=lanes, dtype=wp.float32)
     LaneI = wp.types.vector(length=lanes, dtype=wp.int32)
@@ -759,13 +787,19 @@ def march_kernel(lanes: int, cascades: int):
         hits: wp.array2d(dtype=wp.vec4),
         object_hits: wp.array2d(dtype=wp.vec2),
         steps: wp.array2d(dtype=wp.int32),
+        group_list: wp.array(dtype=wp.int32),
     ):
         tid = wp.tid()
         groups = (cam.width + wp.static(lanes) - 1) // wp.static(lanes)
         row = row0 + (tid // groups) * row_step
+        g = tid % groups
+        if wp.static(listed):
+            e = group_list[tid]
+            row = e // groups
+            g = e % groups
         if sky_rows[row] != 0:
             return  # every ray of the row points up from above the slab: no hit
-        col0 = (tid % groups) * wp.static(lanes)
+        col0 = g * wp.static(lanes)
         o = cam.origin
         scale = march_scale(fields, mp)
         footprint = cam.pixel_angle
@@ -804,7 +838,7 @@ def march_kernel(lanes: int, cascades: int):
             # The group's beam (`beam_kernel`, marched before this kernel): the lanes
             # that it passed start where it stopped. (Written out: as a @wp.func this
             # hand-off changed the fused multiply-adds, see phase 3.)
-            bm = beams[row, tid % groups]
+            bm = beams[row, g]
             t_b = bm[B_T]
             beam = wp.max(int(bm[B_STEPS]), 0)
             if bm[B_STEPS] >= 0.0:
@@ -997,7 +1031,7 @@ def march_params(frame: OceanFrame, render, bounds: SurfaceBounds, side: float,
 
 def launch_march(cam, sp, mp, fields, objects, object_count, hits, object_hits, steps,
                  row0: int, rows: int, sample: int, *, device, lanes: int | None = None,
-                 row_step: int = 1, sky_rows=None, beams=None):
+                 row_step: int = 1, sky_rows=None, beams=None, group_list=None):
     """March rows row0 + i row_step, i < rows, of one sample into ``hits``, ``object_hits``
     and ``steps``.
 
@@ -1007,22 +1041,45 @@ def launch_march(cam, sp, mp, fields, objects, object_count, hits, object_hits, 
     the march would find nothing. ``beams``: the `BeamVec` buffer of `beam_kernel`
     (height x groups; with one lane per thread any array, which is not read), allocated
     per call when None.
+
+    ``group_list`` (int32 entries row * groups + group, groups = ceil(width / lanes),
+    sorted; optional): march these groups of ``lanes`` pixels instead of rows (``row0``,
+    ``rows``, ``row_step`` are then ignored); each group's hits are bit-identical to
+    its row's. Adaptive sampling marches its refined groups so (`adaptive`).
     """
+    listed = group_list is not None
+    if listed:
+        rows = group_list.shape[0]
     if rows <= 0:
         return
     lanes = lanes_for(device) if lanes is None else lanes
     groups = (cam.width + lanes - 1) // lanes
     if sky_rows is None:
         sky_rows = wp.zeros(int(cam.height), dtype=wp.int32, device=device)
+    if group_list is None:
+        group_list = _no_list(device)
     common = [cam, sp, mp, fields, objects, int(object_count), int(row0), int(row_step),
               int(sample), sky_rows]
     if lanes > 1:
         if beams is None:
             beams = wp.empty((int(cam.height), groups), dtype=BeamVec, device=device)
         blocks = (groups + BEAMS - 1) // BEAMS
-        wp.launch(beam_kernel(lanes, int(mp.cascades)), dim=rows * blocks,
-                  inputs=[*common, beams, object_hits], device=device)
+        dim = (rows + BEAMS - 1) // BEAMS if listed else rows * blocks
+        wp.launch(beam_kernel(lanes, int(mp.cascades), listed), dim=dim,
+                  inputs=[*common, beams, object_hits, group_list], device=device)
     elif beams is None:
         beams = wp.empty((1, 1), dtype=BeamVec, device=device)  # unread without beams
-    wp.launch(march_kernel(lanes, int(mp.cascades)), dim=rows * groups,
-              inputs=[*common, beams, hits, object_hits, steps], device=device)
+    wp.launch(march_kernel(lanes, int(mp.cascades), listed), dim=rows if listed else rows * groups,
+              inputs=[*common, beams, hits, object_hits, steps, group_list], device=device)
+
+
+def _no_list(device) -> wp.array:
+    """The empty group list of a rows launch (the kernels take the argument unread),
+    one per device."""
+    key = str(wp.get_device(device))
+    if key not in _NO_LIST:
+        _NO_LIST[key] = wp.zeros(1, dtype=wp.int32, device=device)
+    return _NO_LIST[key]
+
+
+_NO_LIST: dict = {}

@@ -43,6 +43,8 @@ the pixel centre, which is the centre itself at ``render.samples: 1``):
 - ``foam_coverage`` ``foam_coverage.X``: foam coverage in [0, 1] of the water hit.
 - ``object_id`` ``object_id.X``: 0 for the sea and the sky, i + 1 for the i-th object
   of ``scene.objects``.
+- ``samples`` ``samples.X``: the samples that make the pixel [1]: ``render.samples``, or
+  with adaptive sampling (`adaptive`) 1 for a pixel shaded at its centre only.
 """
 
 from __future__ import annotations
@@ -109,6 +111,7 @@ PASSES: dict[str, Pass] = {p.name: p for p in (
     Pass("motion", ("forward.u", "forward.v"), False),
     Pass("foam_coverage", ("foam_coverage.X",), False),
     Pass("object_id", ("object_id.X",), False),
+    Pass("samples", ("samples.X",), False),
 )}
 """Every pass, in the order of `schema.RenderPass`; the light ones first."""
 LIGHT_PASSES = tuple(n for n, p in PASSES.items() if p.light)
@@ -139,7 +142,9 @@ def bytes_per_pixel(names, samples: int = 1) -> int:
     buffers; the host copies `passes()` returns and the EXR's are about as much again)."""
     names = pass_names(names)
     light = sum(PASSES[n].light for n in names)
-    data = sum(len(PASSES[n].channels) for n in names if not PASSES[n].light)
+    # (the samples pass has no buffer of its own: it is the renderer's refined groups)
+    data = sum(len(PASSES[n].channels) for n in names
+               if not PASSES[n].light and n != "samples")
     size = 12 * light + (4 if light and samples > 1 else 0)  # vec3 sums, weight sums
     size += 4 * data + (4 if data else 0)  # channels, nearest sample
     return size + (28 if "motion" in names else 0)  # anchors: vec4 + vec3
@@ -308,11 +313,21 @@ def pass_kernel(
     nearest: wp.array2d(dtype=float),
     anchor: wp.array2d(dtype=wp.vec4),
     anchor_vec: wp.array2d(dtype=wp.vec3),
+    group_list: wp.array(dtype=wp.int32),
+    lanes: int,
 ):
     """One sample of the passes of rows row0 + i row_step, from the hits the beauty's
-    shade kernel used (`renderer.shade_kernel`, term by term)."""
+    shade kernel used (`renderer.shade_kernel`, term by term); with ``lanes`` > 0 of the
+    lane groups of ``group_list`` instead (adaptive sampling's refined groups)."""
     i, col = wp.tid()
     row = row0 + i * row_step
+    if lanes > 0:
+        e = group_list[i]
+        groups = (cam.width + lanes - 1) // lanes
+        row = e // groups
+        col = (e % groups) * lanes + col
+        if col >= cam.width:
+            return
     px, py, w = camera.pixel_sample(sp, col, row, sample)
     d = camera.primary_ray(cam, px, py)
     o = cam.origin
@@ -425,7 +440,8 @@ def pass_kernel(
     _add_light(light, pp.light_slot[4], row, col, c_foam, wk, first)
     _add_light(light, pp.light_slot[5], row, col, c_obj, wk, first)
     _add_light(light, pp.light_slot[6], row, col, c_fog, wk, first)
-    if sp.samples > 1:
+    # (``weights`` is a whole image only with light passes: data passes alone have none)
+    if sp.samples > 1 and weights.shape[0] == cam.height and weights.shape[1] == cam.width:
         wsum = w
         if sample > 0:
             wsum = wsum + weights[row, col]
@@ -535,7 +551,7 @@ class PassRenderer(Renderer):
         # Data channels: motion (if any) takes slots 0 and 1, the rest follow.
         self._data_slots: dict[str, int] = {}
         nxt = 0
-        for name in ["motion"] + [n for n in self.pass_names if n != "motion"]:
+        for name in ["motion"] + [n for n in self.pass_names if n not in ("motion", "samples")]:
             if name in self.pass_names and not PASSES[name].light:
                 self._data_slots[name] = nxt
                 nxt += len(PASSES[name].channels)
@@ -564,19 +580,25 @@ class PassRenderer(Renderer):
     def _extra_kernels(self) -> list:
         return [pass_kernel, motion_kernel] if self.pass_names else []
 
-    def _shade_passes(self, cam, sh, fields, row0: int, rows: int, row_step: int,
-                      sample: int) -> None:
-        if not self.pass_names:
+    def _shade_passes(self, cam, sp, sh, fields, sample: int, rows, groups) -> None:
+        if not self.pass_names or self.pass_names == ["samples"]:
             return
         self._last_sh = sh
         objs = self.objects
-        wp.launch(pass_kernel, dim=(rows, self.width),
-                  inputs=[cam, self.sample_params, sh, self.sky, self._pp, self.sky_table,
+        if groups is None:  # rows row0 + i row_step of a band
+            row0, count, row_step = rows
+            dim, group_list, lanes = (count, self.width), self._no_list, 0
+        else:  # adaptive sampling's refined lane groups
+            row0, row_step = 0, 1
+            dim, group_list, lanes = (groups.shape[0], self.lanes), groups, self.lanes
+        wp.launch(pass_kernel, dim=dim,
+                  inputs=[cam, sp, sh, self.sky, self._pp, self.sky_table,
                           fields, self._pyramid.data, self._pyramid.offsets,
                           self._variance[0], objs.array, objs.count, self._hits,
                           self._object_hits, self._sky_rows, row0, row_step, sample,
                           self._light, self._weights, self._data, self._nearest,
-                          self._anchor, self._anchor_vec], device=self.device)
+                          self._anchor, self._anchor_vec, group_list, lanes],
+                  device=self.device)
 
     def render_device(self, frame: OceanFrame, t: float) -> wp.array:
         self._motion_done = False
@@ -607,6 +629,8 @@ class PassRenderer(Renderer):
         for name in self.pass_names:
             if PASSES[name].light:
                 a = light[self._light_names.index(name)]
+            elif name == "samples":
+                a = self.sample_counts()[..., None]
             else:
                 k = self._data_slots[name]
                 a = np.moveaxis(data[k:k + len(PASSES[name].channels)], 0, -1)

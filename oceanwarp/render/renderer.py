@@ -13,20 +13,23 @@ the sun, n the shading normal):
   every cascade's `FieldPyramid` with a footprint of ``render.normal_filter`` pixel
   footprints along the view on the sea, t x pixel angle / |d.y| (the long axis of the
   footprint). Waves finer than the footprint are averaged away instead of shimmering.
-- Roughness: GGX alpha = ``water.roughness``^2, widened by the slope variance of the
-  waves the shading normal no longer holds -- those above k = min(pi / footprint, grid
-  Nyquist) -- from ``frame.unresolved_slope_variance`` (Bruneton et al. 2010). Far away
-  the sea becomes a stable glossy BRDF.
-- Interface: GGX + height-correlated Smith + exact dielectric Fresnel (``water.ior``);
-  no Lambert term.
-- Sun: the specular lobe times the sun's irradiance (``sky.sun_color``), its lobe widened
-  by the sun's finite disk (``sun.angular_diameter``: a disk of radius r moves the half
-  vector by up to r / 2, per-axis slope variance r^2 / 16).
-- Sky reflection: the sky model's sky in the mirror direction (mirrored back above the
-  horizon; through a hemi-octahedral table of the sky built once per renderer), weighted
-  by the exact Fresnel F at max(n.v, alpha): the facets seen at grazing view lean toward
-  the eye, so the mean incidence is no more grazing than the lobe allows. 1 - F of the
-  same factor enters the water.
+- Roughness: the slopes the shading normal no longer holds -- those above
+  k = min(pi / footprint, grid Nyquist) -- are Gaussian (Cox and Munk 1954): an
+  anisotropic Beckmann lobe with the spectrum's own slope covariance above k
+  (``frame.unresolved_slope_covariance``: var_xx, var_zz, cov_xz; Bruneton, Neyret and
+  Holzschuch 2010) plus ``water.roughness``, a Beckmann alpha of slopes finer than the
+  spectrum (per-axis variance alpha^2 / 2). Far away the sea becomes a stable glossy BRDF.
+- Interface: that lobe with height-correlated Smith masking (Beckmann's erf Lambda) and
+  exact dielectric Fresnel (``water.ior``); no Lambert term (`lobes`, `brdf`).
+- Sun: the lobe's glitter times the sun's irradiance, widened by the sun's finite disk
+  (``sun.angular_diameter``: a disk of radius r moves the half vector by up to r / 2,
+  per-axis slope variance r^2 / 16): Cox and Munk's E F p(zx, zz) / (4 cos(theta_v)
+  cos^4(beta)) (`lobes.glitter`).
+- Sky reflection: the sky integrated over the lobe, from tables pre-integrated once per
+  renderer (`lobes.reflected_sky`): the directional albedo A(n.v, alpha_v) times the
+  lobe-mean sky around the mirror direction about the filtered normal, alpha_v the lobe's
+  roughness in the plane of incidence; a mirror direction below the horizon sees the sea
+  (the mirrored sky times the flat sea's Fresnel). 1 - A enters the water.
 - Body: the optically deep water's upwelling light from its inherent optical properties
   (`optics.water_medium`: pure water, Pope and Fry 1997, and sea water, Morel 1974;
   chlorophyll ``water.chlorophyll`` with Bricaud et al. 1998 absorption, Morel and
@@ -106,7 +109,7 @@ from oceanwarp.ocean.sampling import (
     sample_level,
     sample_normal,
 )
-from oceanwarp.render import brdf, camera, colour, lobes, march, scene, sky
+from oceanwarp.render import adaptive, brdf, camera, colour, lobes, march, scene, sky
 from oceanwarp.render.bounds import surface_bounds
 from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, tests)
     SKY_IRRADIANCE_SAMPLES,
@@ -522,14 +525,24 @@ def shade_kernel(
     sample: int,
     accum: wp.array2d(dtype=wp.vec4),
     out: wp.array2d(dtype=wp.vec3),
+    group_list: wp.array(dtype=wp.int32),
+    lanes: int,
 ):
     """Shade one sample of every pixel of rows row0 + i row_step and accumulate it.
 
     ``accum[row, col]`` holds (sum w L, sum w); the last sample writes the weighted mean
-    into ``out``.
+    into ``out``. With ``lanes`` > 0 the launch is (entries, lanes) over the groups of
+    ``group_list`` (row * groups + group, `march.launch_march`'s list) instead of rows.
     """
     i, col = wp.tid()
     row = row0 + i * row_step
+    if lanes > 0:
+        e = group_list[i]
+        groups = (cam.width + lanes - 1) // lanes
+        row = e // groups
+        col = (e % groups) * lanes + col
+        if col >= cam.width:
+            return
     px, py, w = camera.pixel_sample(sp, col, row, sample)
     d = camera.primary_ray(cam, px, py)
     o = cam.origin
@@ -619,16 +632,6 @@ def _variance_table(pairs, count: int = VARIANCE_TABLE):
     return table, float(lk[0]), float(grid[1] - grid[0]), count
 
 
-@functools.lru_cache(maxsize=16)
-def _refracted_sky_cosine(ior: float, samples: int = 1024) -> float:
-    """Mean cosine under water of a uniform sky's transmitted irradiance (0.86 for water):
-    int mu_w (1 - F(mu)) mu dmu / int (1 - F(mu)) mu dmu, mu_w = sqrt(1 - (1 - mu^2) / n^2)."""
-    mu = (np.arange(samples) + 0.5) / samples
-    t = (1.0 - brdf.fresnel_dielectric_np(mu, np.full_like(mu, ior))) * mu
-    mu_w = np.sqrt(1.0 - (1.0 - mu**2) / ior**2)
-    return float(np.sum(mu_w * t) / np.sum(t))
-
-
 def _covariance_table(frame: OceanFrame, count: int) -> np.ndarray:
     """(var_xx, var_zz, cov_xz) above k on `_variance_table`'s grid of
     ``frame.unresolved_slope_variance`` (count entries): from
@@ -643,6 +646,16 @@ def _covariance_table(frame: OceanFrame, count: int) -> np.ndarray:
         return np.stack(cols, axis=-1).astype(np.float32)
     half = 0.5 * _variance_table(pairs, count)[0]
     return np.stack([half, half, np.zeros_like(half)], axis=-1).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=16)
+def _refracted_sky_cosine(ior: float, samples: int = 1024) -> float:
+    """Mean cosine under water of a uniform sky's transmitted irradiance (0.86 for water):
+    int mu_w (1 - F(mu)) mu dmu / int (1 - F(mu)) mu dmu, mu_w = sqrt(1 - (1 - mu^2) / n^2)."""
+    mu = (np.arange(samples) + 0.5) / samples
+    t = (1.0 - brdf.fresnel_dielectric_np(mu, np.full_like(mu, ior))) * mu
+    mu_w = np.sqrt(1.0 - (1.0 - mu**2) / ior**2)
+    return float(np.sum(mu_w * t) / np.sum(t))
 
 
 @functools.lru_cache(maxsize=16)
@@ -724,6 +737,18 @@ class Renderer:
         self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
                                              self.device, threads=self.threads)
         self._loaded: set = set()
+        # Adaptive sampling (`adaptive`): every pixel's centre first, then the full
+        # pattern for the lane groups near an edge of that image.
+        self.adaptive = bool(r.adaptive) and int(r.samples) > 1
+        self._no_list = wp.zeros(1, dtype=wp.int32, device=self.device)
+        groups = (self.width + self.lanes - 1) // self.lanes
+        self._refined_host = np.ones((self.height, groups), dtype=np.int32)
+        if self.adaptive:
+            self._centre_params = camera.sample_params(r.model_copy(update={"samples": 1}))
+            self._tone = wp.empty(shape, dtype=float, device=self.device)
+            self._flags = wp.empty(shape, dtype=wp.int32, device=self.device)
+            self._refined = wp.empty((self.height, groups), dtype=wp.int32,
+                                     device=self.device)
 
     # -- per frame -----------------------------------------------------------------
 
@@ -849,26 +874,67 @@ class Renderer:
             self._sky_rows_host = sky_rows
         return cam, mp, sh
 
-    def _band(self, cam, mp, sh, fields, row0: int, rows: int, row_step: int) -> None:
+    def _band(self, cam, mp, sh, fields, row0: int, rows: int, row_step: int,
+              sp=None) -> None:
+        """Every sample of ``sp`` (default the config's pattern) of rows row0 + i row_step."""
         dev = self.device
         objs = self.objects
-        for s in range(self.sample_params.samples):
-            march.launch_march(cam, self.sample_params, mp, fields, objs.array, objs.count,
+        sp = self.sample_params if sp is None else sp
+        for s in range(sp.samples):
+            march.launch_march(cam, sp, mp, fields, objs.array, objs.count,
                                   self._hits, self._object_hits, self._steps, row0, rows, s,
                                   device=dev, lanes=self.lanes, row_step=row_step,
                                   sky_rows=self._sky_rows, beams=self._beams)
             wp.launch(shade_kernel, dim=(rows, self.width),
-                      inputs=[cam, self.sample_params, sh, self.sky, self.sky_table,
+                      inputs=[cam, sp, sh, self.sky, self.sky_table,
                               self._pyramid.data,
                               self._pyramid.offsets, self._variance[0], objs.array,
                               objs.count, self._hits, self._object_hits, self._sky_rows,
-                              row0, row_step, s, self._accum, self._out], device=dev)
-            self._shade_passes(cam, sh, fields, row0, rows, row_step, s)
+                              row0, row_step, s, self._accum, self._out, self._no_list, 0],
+                      device=dev)
+            self._shade_passes(cam, sp, sh, fields, s, (row0, rows, row_step), None)
 
-    def _shade_passes(self, cam, sh, fields, row0: int, rows: int, row_step: int,
-                      sample: int) -> None:
-        """After each sample's shading of a band: nothing here; `passes.PassRenderer`
-        shades its render passes from the same hits (the beauty's kernel is untouched)."""
+    def _centre_band(self, cam, mp, sh, fields, row0: int, rows: int, row_step: int) -> None:
+        """Adaptive sampling's first pass over a band: the pixel centres (the 1-spp
+        image) and their tonemapped luminance (`adaptive`)."""
+        self._band(cam, mp, sh, fields, row0, rows, row_step, sp=self._centre_params)
+        adaptive.tonemapped_luminance_rows(self._out, 2.0**self.display_exposure_ev,
+                                           self._tone, row0, rows, row_step,
+                                           device=self.device)
+
+    def _contrast_band(self, row0: int, rows: int, row_step: int) -> None:
+        adaptive.neighbour_contrast_rows(self._tone, self._object_hits, self.objects.count,
+                                         float(self.cfg.render.adaptive_threshold),
+                                         self._flags, row0, rows, row_step,
+                                         device=self.device)
+
+    def _groups_band(self, row0: int, rows: int, row_step: int) -> None:
+        adaptive.dilated_groups_rows(self._flags, self.lanes, self._refined, row0, rows,
+                                     row_step, device=self.device)
+
+    def _refine(self, cam, mp, sh, fields, groups: wp.array) -> None:
+        """Every sample of the config's pattern for the lane groups ``groups`` (entries
+        row * groups + group): the same arithmetic per group as `_band`'s."""
+        dev = self.device
+        objs = self.objects
+        sp = self.sample_params
+        for s in range(sp.samples):
+            march.launch_march(cam, sp, mp, fields, objs.array, objs.count,
+                               self._hits, self._object_hits, self._steps, 0, 0, s,
+                               device=dev, lanes=self.lanes, sky_rows=self._sky_rows,
+                               beams=self._beams, group_list=groups)
+            wp.launch(shade_kernel, dim=(groups.shape[0], self.lanes),
+                      inputs=[cam, sp, sh, self.sky, self.sky_table, self._pyramid.data,
+                              self._pyramid.offsets, self._variance[0], objs.array,
+                              objs.count, self._hits, self._object_hits, self._sky_rows,
+                              0, 1, s, self._accum, self._out, groups, self.lanes],
+                      device=dev)
+            self._shade_passes(cam, sp, sh, fields, s, None, groups)
+
+    def _shade_passes(self, cam, sp, sh, fields, sample: int, rows, groups) -> None:
+        """After each sample's shading of a band (``rows`` = (row0, rows, row_step)) or of
+        a list of lane groups (``groups``): nothing here; `passes.PassRenderer` shades its
+        render passes from the same hits (the beauty's kernel is untouched)."""
 
     def _extra_kernels(self) -> list:
         """Kernels a subclass launches besides the march and shading (loaded up front)."""
@@ -882,6 +948,11 @@ class Renderer:
             kernels = [march.march_kernel(self.lanes, cascades), shade_kernel]
             if self.lanes > 1:
                 kernels.append(march.beam_kernel(self.lanes, cascades))
+            if self.adaptive:
+                kernels += [march.march_kernel(self.lanes, cascades, True),
+                            adaptive.neighbour_contrast_kernel]
+                if self.lanes > 1:
+                    kernels.append(march.beam_kernel(self.lanes, cascades, True))
             kernels += self._extra_kernels()
             for kernel in kernels:
                 wp.load_module(kernel.module, device=self.device)
@@ -901,10 +972,46 @@ class Renderer:
         """The same image left on the renderer's device (H x W vec3, reused next frame)."""
         cam, mp, sh = self._prepare(frame, t)
         self._load_kernels(int(mp.cascades))
-        # This thread only waits, so Ctrl-C is taken at once while the bands run.
-        parallel.run_all([functools.partial(self._band, cam, mp, sh, frame.fields, *band)
+        fields = frame.fields
+        if not self.adaptive:
+            # This thread only waits, so Ctrl-C is taken at once while the bands run.
+            parallel.run_all([functools.partial(self._band, cam, mp, sh, fields, *band)
+                              for band in self._bands], "render", inline=False)
+            return self._out
+        # Adaptive (`adaptive`): the centres, each seen over its whole pixel (the
+        # horizon's coverage too); then, once every band is done (the flags read the
+        # neighbours' rows), the flags, the groups to refine and their samples.
+        footprint = sh.footprint_px
+        sh.footprint_px = camera.sample_footprint(self.cfg.render.model_copy(
+            update={"samples": 1}))
+        parallel.run_all([functools.partial(self._centre_band, cam, mp, sh, fields, *band)
                           for band in self._bands], "render", inline=False)
+        sh.footprint_px = footprint
+        parallel.run_all([functools.partial(self._contrast_band, *band)
+                          for band in self._bands], "render", inline=False)
+        parallel.run_all([functools.partial(self._groups_band, *band)
+                          for band in self._bands], "render", inline=False)
+        self._refined_host = self._refined.numpy()
+        entries = adaptive.group_list(self._refined_host)
+        parts = adaptive.split_groups(entries, self.threads, march.BEAMS)
+        lists = [wp.array(p, dtype=wp.int32, device=self.device) for p in parts]
+        parallel.run_all([functools.partial(self._refine, cam, mp, sh, fields, groups)
+                          for groups in lists], "render", inline=False)
         return self._out
+
+    def sample_counts(self) -> np.ndarray:
+        """Samples per pixel of the last frame (H x W float32): ``render.samples`` where
+        adaptive sampling refined the pixel (and everywhere without it), else 1."""
+        if not self.adaptive:
+            return np.full((self.height, self.width), float(self.sample_params.samples),
+                           dtype=np.float32)
+        return adaptive.sample_counts(self._refined_host, self.lanes, self.width,
+                                      self.sample_params.samples)
+
+    def refined_fraction(self) -> float:
+        """Fraction of the last frame's pixels that adaptive sampling refined (1 without
+        it)."""
+        return float(np.mean(self.sample_counts() > 1.0)) if self.adaptive else 1.0
 
     def march_steps(self) -> np.ndarray:
         """(march, refinement, beam) steps per pixel of the last sample rendered (stats)."""

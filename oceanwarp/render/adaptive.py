@@ -1,0 +1,168 @@
+"""Adaptive sampling: which lane groups of a frame get ``render.samples`` samples.
+
+With ``render.adaptive`` (and ``render.samples`` > 1) the renderer first shades every
+pixel once at its centre -- the 1-spp image, whose horizon is already integrated by
+coverage over the whole pixel (`camera.horizon_split`) -- and then only the pixels whose
+neighbourhood shows an edge get the full sample pattern of ``render.samples`` samples
+(which replaces the centre). The decision, from the centre image only (so it depends on
+neither the thread split nor the device):
+
+1. `tonemapped_luminance`: each pixel's luminance in a display-like space,
+   v = sqrt(y / (1 + y)), y = 2^EV Y with EV the display exposure and Y the Rec. 709
+   luminance: a Reinhard curve (Reinhard et al. 2002) with a gamma of 2, close to the
+   ACES/sRGB display transform's response in the range where a viewer sees differences
+   (a contrast of 0.03 there is about 8 codes of an 8-bit display).
+2. `neighbour_contrast`: a pixel is flagged where v differs from any of its 8
+   neighbours by more than ``render.adaptive_threshold``, or where a neighbour sees
+   another scene object (or none): silhouettes of crests and objects, glints, foam
+   edges, the sun's disk.
+3. `dilated_groups`: a lane group (``lanes`` adjacent pixels of a row, the march's unit:
+   `march.CPU_LANES` on the CPU, one pixel on CUDA) is refined where a flagged pixel lies
+   in it or next to it (a 1-pixel dilation: an edge between two pixel centres can cross
+   either pixel's square).
+
+The refined groups are marched and shaded as a list (`march.launch_march`'s
+``group_list``, `renderer.shade_kernel`'s list mode), each group with the same arithmetic
+as in a uniform render, so a refined pixel is bit for bit the uniform render's pixel.
+
+Measured on ``configs/default.yaml`` (README, Rendering): against a 64-spp frame the
+adaptive frame's mean absolute error and FLIP are no worse than uniform 4 spp's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+LUMINANCE = wp.constant(wp.vec3(0.2126, 0.7152, 0.0722))
+"""Rec. 709 / sRGB luminance weights of linear RGB (ITU-R BT.709-6)."""
+
+
+@wp.func
+def tonemapped_luminance(c: wp.vec3, exposure: float):
+    """sqrt(y / (1 + y)) of the luminance y = exposure Y of linear RGB ``c`` [1]."""
+    y = wp.max(wp.dot(c, LUMINANCE) * exposure, 0.0)
+    return wp.sqrt(y / (1.0 + y))
+
+
+@wp.kernel
+def tonemapped_luminance_kernel(image: wp.array2d(dtype=wp.vec3), exposure: float,
+                                row0: int, row_step: int, tone: wp.array2d(dtype=float)):
+    """`tonemapped_luminance` of rows row0 + i row_step of ``image``."""
+    i, col = wp.tid()
+    row = row0 + i * row_step
+    tone[row, col] = tonemapped_luminance(image[row, col], exposure)
+
+
+@wp.kernel
+def neighbour_contrast_kernel(tone: wp.array2d(dtype=float),
+                              object_hits: wp.array2d(dtype=wp.vec2), object_count: int,
+                              threshold: float, row0: int, row_step: int,
+                              flags: wp.array2d(dtype=wp.int32)):
+    """1 where a pixel's tone differs from one of its 8 neighbours' by more than
+    ``threshold`` or a neighbour sees another object, else 0 (rows row0 + i row_step)."""
+    i, col = wp.tid()
+    row = row0 + i * row_step
+    h = tone.shape[0]
+    w = tone.shape[1]
+    v = tone[row, col]
+    oid = wp.float32(-1.0)
+    if object_count > 0:
+        oid = object_hits[row, col][1]
+    flag = wp.int32(0)
+    for dy in range(-1, 2):
+        for dx in range(-1, 2):
+            r = row + dy
+            c = col + dx
+            if r >= 0 and r < h and c >= 0 and c < w:
+                if wp.abs(tone[r, c] - v) > threshold:
+                    flag = 1
+                if object_count > 0:
+                    if object_hits[r, c][1] != oid:
+                        flag = 1
+    flags[row, col] = flag
+
+
+@wp.kernel
+def dilated_groups_kernel(flags: wp.array2d(dtype=wp.int32), lanes: int, row0: int,
+                          row_step: int, groups: wp.array2d(dtype=wp.int32)):
+    """1 for a group of ``lanes`` pixels of a row with a flagged pixel in it or next to it
+    (rows row0 + i row_step; ``groups`` is height x ceil(width / lanes))."""
+    i, g = wp.tid()
+    row = row0 + i * row_step
+    h = flags.shape[0]
+    w = flags.shape[1]
+    c0 = wp.max(g * lanes - 1, 0)
+    c1 = wp.min(g * lanes + lanes + 1, w)
+    r0 = wp.max(row - 1, 0)
+    r1 = wp.min(row + 2, h)
+    any_flag = wp.int32(0)
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            any_flag = any_flag | flags[r, c]
+    groups[row, g] = any_flag
+
+
+# ----------------------------------------------------------------------------- host
+
+
+def tonemapped_luminance_rows(image: wp.array, exposure: float, tone: wp.array, row0: int,
+                              rows: int, row_step: int, *, device) -> None:
+    """`tonemapped_luminance_kernel` over rows row0 + i row_step, i < rows."""
+    if rows > 0:
+        wp.launch(tonemapped_luminance_kernel, dim=(rows, image.shape[1]),
+                  inputs=[image, float(exposure), int(row0), int(row_step), tone],
+                  device=device)
+
+
+def neighbour_contrast_rows(tone: wp.array, object_hits: wp.array, object_count: int,
+                            threshold: float, flags: wp.array, row0: int, rows: int,
+                            row_step: int, *, device) -> None:
+    """`neighbour_contrast_kernel` over rows row0 + i row_step, i < rows."""
+    if rows > 0:
+        wp.launch(neighbour_contrast_kernel, dim=(rows, tone.shape[1]),
+                  inputs=[tone, object_hits, int(object_count), float(threshold), int(row0),
+                          int(row_step), flags], device=device)
+
+
+def dilated_groups_rows(flags: wp.array, lanes: int, groups: wp.array, row0: int, rows: int,
+                        row_step: int, *, device) -> None:
+    """`dilated_groups_kernel` over rows row0 + i row_step, i < rows."""
+    if rows > 0:
+        wp.launch(dilated_groups_kernel, dim=(rows, groups.shape[1]),
+                  inputs=[flags, int(lanes), int(row0), int(row_step), groups], device=device)
+
+
+def group_list(groups: np.ndarray) -> np.ndarray:
+    """The refined groups as sorted int32 entries row * groups + group."""
+    return np.flatnonzero(np.asarray(groups).reshape(-1)).astype(np.int32)
+
+
+def split_groups(entries: np.ndarray, parts: int, block: int) -> list[np.ndarray]:
+    """``entries`` dealt to ``parts`` threads in blocks of ``block`` consecutive entries,
+    round-robin (block b to thread b mod parts): the blocks are the same whatever the
+    thread count (the beams of a block march together), and the costly groups near the
+    horizon, adjacent in the list, are spread over the threads. Empty parts are dropped."""
+    n = len(entries)
+    blocks = (n + block - 1) // block
+    out = []
+    for p in range(max(1, int(parts))):
+        mine = np.arange(p, blocks, max(1, int(parts)))
+        if mine.size == 0:
+            continue
+        idx = (mine[:, None] * block + np.arange(block)[None, :]).reshape(-1)
+        out.append(np.ascontiguousarray(entries[idx[idx < n]]))
+    return out
+
+
+def sample_counts(groups: np.ndarray, lanes: int, width: int, samples: int) -> np.ndarray:
+    """Samples per pixel (H x W float32): ``samples`` in refined groups, 1 elsewhere."""
+    g = np.asarray(groups, dtype=bool)
+    px = np.repeat(g, lanes, axis=1)[:, :width]
+    return np.where(px, float(samples), 1.0).astype(np.float32)
+
+
+__all__ = ["dilated_groups_rows", "group_list", "neighbour_contrast_rows", "sample_counts",
+           "split_groups", "tonemapped_luminance", "tonemapped_luminance_rows"]

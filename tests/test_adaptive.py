@@ -1,0 +1,180 @@
+"""Adaptive sampling (`render.adaptive`, oceanwarp/render/adaptive.py): the adaptive frame
+is the uniform frame where it refines and the 1-spp (centre) frame elsewhere, bit for bit;
+it does not depend on the thread count; it is at least as close to a 64-spp frame as
+uniform sampling at the same ``render.samples``; the samples pass says where it refined;
+bad settings are one-line config errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oceanwarp.util.warp_runtime import init
+
+init()
+
+from oceanwarp.config import ConfigError, load  # noqa: E402
+from oceanwarp.ocean import sampling  # noqa: E402
+from oceanwarp.render import march  # noqa: E402
+from oceanwarp.render.passes import PassRenderer  # noqa: E402
+from oceanwarp.render.renderer import Renderer  # noqa: E402
+from oceanwarp.schema import Camera, Config, Render, Scene, SceneObject  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+WAVES = [(0.35, 3, 1, 0.2), (0.12, -5, 7, 1.1), (0.05, 11, -6, 2.0)]
+BALL = SceneObject(shape="sphere", position=(1.0, 0.0, -14.0), size=(1.5, 1.5, 1.5),
+                   draft=0.5, float=True, material={"albedo": (0.9, 0.2, 0.1)})
+
+
+def sea():
+    return sampling.analytic_frame(WAVES, patch_size=48.0, n=128, choppiness=1.0,
+                                   foam_threshold=0.95)
+
+
+def config(w=64, h=40, objects=(BALL,), **render) -> Config:
+    cam = Camera(position=(0.0, 4.0, 0.0), look_at=(0.0, 1.5, -40.0), fov=50.0)
+    return Config(camera=cam, render=Render(width=w, height=h, **render),
+                  scene=Scene(objects=list(objects)))
+
+
+def with_render(cfg: Config, **kw) -> Config:
+    return cfg.model_copy(update={"render": cfg.render.model_copy(update=kw)})
+
+
+def render(cfg: Config, frame, threads=2, kind=Renderer):
+    r = kind(cfg, threads=threads)
+    return r, r.render(frame, 0.0)
+
+
+def test_adaptive_is_the_uniform_frame_where_refined_and_the_centre_frame_elsewhere():
+    cfg, frame = config(samples=4, filter="gaussian", filter_width=0.6), sea()
+    ra, adaptive = render(cfg, frame)
+    _, uniform = render(with_render(cfg, adaptive=False), frame)
+    _, centre = render(with_render(cfg, samples=1), frame)
+    counts = ra.sample_counts()
+    refined = counts > 1
+    assert set(np.unique(counts)) == {1.0, 4.0}
+    assert 0.02 < refined.mean() < 0.9, refined.mean()
+    # The list march and shading give a refined pixel the uniform render's bits, and a
+    # pixel left alone keeps its centre sample (the 1-spp render) exactly.
+    np.testing.assert_array_equal(adaptive[refined], uniform[refined])
+    np.testing.assert_array_equal(adaptive[~refined], centre[~refined])
+    # Lane groups: refined pixels come in whole groups of the march's lanes.
+    lanes = ra.lanes
+    g = refined[:, : (cfg.render.width // lanes) * lanes].reshape(cfg.render.height, -1, lanes)
+    assert np.all(g.all(axis=-1) == g.any(axis=-1))
+
+
+def test_threshold_zero_refines_everything_and_is_then_the_uniform_path_bit_for_bit():
+    cfg, frame = config(samples=3), sea()
+    ra, adaptive = render(with_render(cfg, adaptive_threshold=0.0), frame)
+    _, uniform = render(with_render(cfg, adaptive=False), frame)
+    assert np.all(ra.sample_counts() == 3.0)
+    np.testing.assert_array_equal(adaptive, uniform)
+    # One sample per pixel: adaptive sampling has nothing to do.
+    one = with_render(cfg, samples=1)
+    r1, a1 = render(one, frame)
+    _, u1 = render(with_render(one, adaptive=False), frame)
+    assert not r1.adaptive
+    np.testing.assert_array_equal(a1, u1)
+
+
+def test_adaptive_frames_are_bit_identical_for_any_thread_count():
+    cfg, frame = config(w=72, h=44, samples=4), sea()
+    r1, one = render(cfg, frame, threads=1)
+    r2, two = render(cfg, frame, threads=2)
+    r3, three = render(cfg, frame, threads=3)
+    np.testing.assert_array_equal(one, two)
+    np.testing.assert_array_equal(one, three)
+    np.testing.assert_array_equal(r1.sample_counts(), r3.sample_counts())
+    # The same renderer twice: the same frame (no state carried over from the last one).
+    np.testing.assert_array_equal(r2.render(frame, 0.0), two)
+
+
+def test_samples_pass_refines_silhouettes_and_glints_and_leaves_the_open_sky_alone():
+    cfg = with_render(config(w=96, h=56, samples=4), passes=["samples", "object_id"])
+    frame = sea()
+    r, img = render(cfg, frame, kind=PassRenderer)
+    layers = r.passes()
+    counts = layers["samples"][..., 0]
+    np.testing.assert_array_equal(counts, r.sample_counts())
+    assert counts.min() >= 1.0 and counts.max() <= 4.0
+    # The ball's silhouette: pixels whose 8 neighbours see another object.
+    oid = layers["object_id"][..., 0]
+    pad = np.pad(oid, 1, mode="edge")
+    edge = np.zeros(oid.shape, bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            edge |= pad[1 + dy:1 + dy + oid.shape[0], 1 + dx:1 + dx + oid.shape[1]] != oid
+    assert edge.sum() > 10
+    assert np.all(counts[edge] == 4.0)
+    # Open sky: rows wholly above the horizon, away from the ball and the sun, vary
+    # smoothly and keep their one sample.
+    status = r.hits()[..., 3]
+    sky_rows = np.flatnonzero((status == march.HIT_NONE).all(axis=1) & (oid == 0).all(axis=1))
+    assert sky_rows.size >= 5
+    assert np.all(counts[sky_rows[:-2]] == 1.0)
+    # The brightest water pixel, the sun's glint, is refined.
+    lum = img @ np.array([0.2126, 0.7152, 0.0722])
+    water = (status == march.HIT_SURFACE) & (oid == 0)
+    j, i = np.unravel_index(np.argmax(np.where(water, lum, 0.0)), lum.shape)
+    assert counts[j, i] == 4.0
+
+
+def test_adaptive_quality_against_64_spp_is_no_worse_than_uniform():
+    """configs/default.yaml at 320x180, 4 spp: the adaptive frame's mean absolute error
+    (display values) and mean FLIP against a 64-spp uniform frame are at most 3 % above
+    the uniform 4-spp frame's (measured: MAE 6 % and FLIP 1 % below it)."""
+    from oceanwarp.ocean.simulate import make_ocean
+    from oceanwarp.regress.compare import flip
+
+    def cfg_for(samples, *extra):
+        return load(ROOT / "configs/default.yaml", ["render.width=320", "render.height=180",
+                                                     f"render.samples={samples}", *extra])
+
+    frame = make_ocean(cfg_for(1)).frame(0.0)
+    _, ref = render(cfg_for(64, "render.adaptive=false"), frame)
+    _, uniform = render(cfg_for(4, "render.adaptive=false"), frame)
+    ra, adaptive = render(cfg_for(4), frame)
+    assert ra.refined_fraction() < 0.6
+    display = ra.display
+    d_ref = display(ref)
+
+    def errors(img):
+        d = display(img)
+        return float(np.abs(d - d_ref).mean()), flip(d_ref, d)[0]
+
+    mae_u, flip_u = errors(uniform)
+    mae_a, flip_a = errors(adaptive)
+    assert mae_a <= 1.03 * mae_u, (mae_a, mae_u)
+    assert flip_a <= 1.03 * flip_u, (flip_a, flip_u)
+
+
+@pytest.mark.parametrize(("setting", "message"), [
+    ("render.adaptive=maybe", "render.adaptive"),
+    ("render.adaptive=\"true\"", "render.adaptive"),
+    ("render.adaptive=1", "render.adaptive"),
+    ("render.adaptive_threshold=-0.1", "render.adaptive_threshold"),
+    ("render.adaptive_threshold=2", "render.adaptive_threshold"),
+])
+def test_bad_adaptive_settings_are_config_errors(setting, message):
+    with pytest.raises(ConfigError) as e:
+        load(ROOT / "configs/default.yaml", [setting])
+    lines = str(e.value).splitlines()
+    assert len(lines) == 1 and message in lines[0], lines
+
+
+def test_bad_adaptive_setting_on_the_command_line_is_one_line_exit_2(tmp_path):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("render:\n  samples: 4\n  adaptive: maybe\n")
+    proc = subprocess.run([sys.executable, "-m", "oceanwarp", "validate", str(cfg)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = [x for x in (proc.stderr + proc.stdout).splitlines() if "render.adaptive" in x]
+    assert len(lines) == 1 and f"{cfg}:3:" in lines[0], lines
+
