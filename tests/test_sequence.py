@@ -120,3 +120,15 @@ def test_observe_times_both_stages():
     assert out == [0, 1, 2]
     assert sorted(seen) == [0, 1, 2]
     assert all(s >= 0.1 for s in seen.values())  # the finish stage counts
+
+
+def test_render_runs_a_sequence_in_this_process_by_default(tmp_path, capsys):
+    from oceanwarp import cli
+
+    from .test_robustness import tiny_config
+
+    cfg = tiny_config(tmp_path, frames=3)
+    assert cli.main(["render", str(cfg), "-o", str(tmp_path / "out"), "-v"]) == 0
+    err = capsys.readouterr().err
+    assert "plan: this process, all thread(s) per frame" in err
+    assert len(list((tmp_path / "out").glob("*.exr"))) == 3

@@ -30,7 +30,9 @@ def setup(p) -> None:
                    "or with --resume=strict the run is refused (exit 2) listing them")
     p.add_argument("--resume-strict", dest="resume", action="store_const", const="strict",
                    help="the same as --resume=strict")
-    common.add_parallel_args(p)
+    common.add_parallel_args(p, default_workers=(
+        "1: frames in turn in this process, every core within each frame, each frame "
+        "written while the next renders"))
 
 
 def run(args, console: common.Console) -> int:
@@ -50,6 +52,11 @@ def run(args, console: common.Console) -> int:
     common.resolve_device(args.device)
     from oceanwarp.scheduler import SchedulerError
 
+    if args.workers is None and not args.scheduler and not args.cluster:
+        # One process: one start-up (imports, sky and LUT tables, kernels) for the whole
+        # sequence, the frame's rows on every core and its files written by the
+        # scheduler's writer thread while the next frame renders (README, Benchmarks).
+        args.workers = 1
     plan = common.parallel_plan(args, len(frames))
     from oceanwarp.pipeline import resources
 

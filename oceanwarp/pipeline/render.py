@@ -289,8 +289,10 @@ def render_sequence(cfg: Config, frames: FrameRange, out_dir: Path, device: str 
     `resume` skips the frames whose files are whole and carry this config's hash; frames
     made with another config are rendered again (``FrameResult.replaced``), or with
     ``resume="strict"`` the run is refused (`ResumeMismatch`) before anything is written.
-    `plan` (a `scheduler.Plan`) says where frames run; by default every core of this
-    machine is used. With `gather`, workers send pixels back and this process writes.
+    `plan` (a `scheduler.Plan`) says where frames run; by default this process, every
+    core within each frame, with each frame written on the scheduler's writer thread
+    while the next renders. With `gather`, workers send pixels back and this process
+    writes.
     """
     from oceanwarp import scheduler
     from oceanwarp.config import config_hash, to_dict
@@ -321,7 +323,7 @@ def render_sequence(cfg: Config, frames: FrameRange, out_dir: Path, device: str 
     todo = [f for f, _ in todo]
     if not todo:
         return results
-    plan = plan or scheduler.default_plan(len(todo))
+    plan = plan or scheduler.default_plan(len(todo), workers=1)
     task = RenderTask(to_dict(cfg), device, frame_threads(plan), out_dir=str(out_dir),
                       gather=gather)
 
