@@ -31,8 +31,7 @@ Per path (one per pixel sample; ``render.reference_samples`` of them per pixel):
   the resolved normal (Cox and Munk 1954; Bruneton, Neyret and Holzschuch 2010), with
   Beckmann's exact Smith Lambda (erf form) in height-correlated G2: D and Lambda are
   `brdf.beckmann_d_aniso` / `brdf.beckmann_lambda_aniso` in `brdf.slope_frame`. ``water.roughness``
-  adds its GGX alpha = roughness^2 as a Beckmann alpha of the same slope variance
-  (alpha^2 / 2 per axis, `brdf.roughness_with_slope_variance`'s moment match). The
+  is a Beckmann alpha added as slope variance alpha^2 / 2 per axis (as the fast path). The
   microfacet normal is sampled from D(m) (m.n) (Gaussian slopes, Box-Muller), exact
   dielectric Fresnel F (``water.ior``) weights reflection and refraction, picked at
   random with probability max(F, ``REFLECT_MIN``) for reflection,
@@ -1203,8 +1202,8 @@ def medium_from_config(cfg: Config) -> MediumRGB:
 def microfacet_covariance(frame: OceanFrame, roughness: float) -> np.ndarray:
     """(var_xx, var_zz, cov_xz) of the microfacet slopes [1]: the spectrum's slopes above
     the grid's Nyquist wavenumber k = pi N / (smallest patch) (the frame's covariance
-    table, else half its total variance on each axis) plus ``water.roughness``'s GGX
-    alpha = roughness^2 as Beckmann slope variance alpha^2 / 2 per axis."""
+    table, else half its total variance on each axis) plus ``water.roughness``, a Beckmann
+    alpha (slope variance alpha^2 / 2 per axis, as the fast path's `lobes`)."""
     k = math.pi * frame.fields.shape[1] / min(frame.patch_sizes)
     cov = np.zeros(3)
     rows = [r for r in getattr(frame, "unresolved_slope_covariance", ()) or () if r[0] > 0]
@@ -1217,7 +1216,7 @@ def microfacet_covariance(frame: OceanFrame, roughness: float) -> np.ndarray:
         if pairs:
             total = np.interp(math.log(k), np.log([p[0] for p in pairs]), [p[1] for p in pairs])
             cov[0] = cov[1] = 0.5 * total
-    alpha = float(roughness) ** 2
+    alpha = float(roughness)
     cov[0] += 0.5 * alpha * alpha
     cov[1] += 0.5 * alpha * alpha
     cov[0] = max(cov[0], 0.0)

@@ -1,0 +1,168 @@
+"""The fast path held to the reference integrator (#14): per view, the mean linear
+luminance of each region of the image (sky, horizon band, mid sea, foreground, glint
+core, glint halo, body) of `renderer.Renderer` against `reference.render_reference` of
+the very same frame, sky and sun, within 10 %.
+
+Views: into the sun, across it and away from it; high and low sun; calm and storm.
+Small images (96 x 54), foam and aerial perspective off (the reference has no air).
+``python tests/test_fast_vs_reference.py [--device cuda] [--spp N]`` prints the table of
+every case (what the README quotes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from oceanwarp.util.warp_runtime import init
+
+init()
+
+import oceanwarp  # noqa: E402
+from oceanwarp.ocean.simulate import OceanSimulation  # noqa: E402
+from oceanwarp.render import camera, march, reference  # noqa: E402
+from oceanwarp.render.renderer import Renderer  # noqa: E402
+
+W, H = 96, 54
+LUM = np.array([0.2126, 0.7152, 0.0722])
+COMMON = [f"render.width={W}", f"render.height={H}", "sky.aerial_perspective=false",
+          "ocean.foam.coverage=0.0", "render.samples=4"]
+CASES = {
+    # name: (config, overrides)
+    "into_sun": ("configs/default.yaml", []),
+    "across_high_sun": ("configs/default.yaml", ["sun.elevation=60.0", "sun.azimuth=180.0"]),
+    "away_low_sun": ("configs/default.yaml", ["sun.elevation=8.0", "sun.azimuth=90.0"]),
+    "calm_into_sun": ("configs/calm.yaml", []),
+    "storm_low_sun": ("configs/storm.yaml", ["sun.elevation=15.0"]),
+}
+REGIONS = ("sky", "horizon", "mid_sea", "foreground", "glint_core", "glint_halo", "body")
+MIN_PIXELS = 12
+"""Regions with fewer pixels than this are not compared (too few to average)."""
+TOLERANCE = 0.10
+"""#14: every region's mean within 10 % of the reference."""
+SPP = 16
+"""Reference paths per pixel in the test (region means move by < 1 % from 16 to 64)."""
+KNOWN = {
+    # (case, region): fast / reference measured at 64 spp (CPU), and why it is not met.
+    ("into_sun", "horizon"): "1.29: the far sea off the glint is too bright",
+    ("into_sun", "glint_halo"): "0.88",
+    ("across_high_sun", "horizon"): "1.49: the far sea is too bright",
+    ("away_low_sun", "horizon"): "1.40: the far sea is too bright",
+    ("storm_low_sun", "sky"): "1.28: the sky itself (rays leaving the scene) differs",
+    ("storm_low_sun", "horizon"): "1.74: the far sea is too bright",
+    ("storm_low_sun", "foreground"): "1.32 (25 pixels)",
+    ("storm_low_sun", "glint_halo"): "1.16",
+}
+"""Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
+BORDERLINE = {
+    ("into_sun", "mid_sea"): "1.10",
+    ("across_high_sun", "mid_sea"): "1.10",
+    ("storm_low_sun", "body"): "1.10",
+}
+"""Regions measured at the 10 % edge (1.08-1.12 over seeds and sample counts)."""
+
+
+def case_config(name: str):
+    path, extra = CASES[name]
+    return oceanwarp.load_config(path, COMMON + extra)
+
+
+def regions(cfg, fast: Renderer, frame) -> dict[str, np.ndarray]:
+    """Pixel masks of the regions, from the pixel-centre rays and the fast path's hits:
+    the glint by the tilt beta of the facet that mirrors the sun into the eye against
+    the sea's total slope deviation sigma (core beta < sigma, halo sigma..2.5 sigma);
+    off the glint the sea by distance (horizon > 300 m, mid 40-300 m, foreground < 40 m)
+    and the body where the foreground is seen steeply (d.y < -0.3) and far from the
+    glint (beta > 3 sigma)."""
+    centre = cfg.render.model_copy(update={"samples": 1})
+    d, _ = camera.ray_directions(cfg.camera, centre)
+    d = d.astype(np.float64)
+    hits = fast.hits()
+    t = hits[..., 0]
+    sea = hits[..., 3] != march.HIT_NONE
+    sun = np.asarray(fast.env.sun_dir, dtype=np.float64)
+    h = -d + sun
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    tan_beta = np.sqrt(np.maximum(1.0 - h[..., 1] ** 2, 0.0)) / np.maximum(h[..., 1], 1e-9)
+    total = frame.unresolved_slope_variance[0][1] if frame.unresolved_slope_variance else 0.02
+    sigma = math.sqrt(0.5 * total)
+    core = sea & (tan_beta < sigma) & (sun[1] > 0.0)
+    halo = sea & ~core & (tan_beta < 2.5 * sigma) & (sun[1] > 0.0)
+    off = sea & ~core & ~halo
+    out = {
+        "sky": ~sea & (d[..., 1] > 0.02),
+        "glint_core": core,
+        "glint_halo": halo,
+        "horizon": off & (t > 300.0),
+        "mid_sea": off & (t > 40.0) & (t <= 300.0),
+        "foreground": off & (t <= 40.0) & ~((d[..., 1] < -0.3) & (tan_beta > 3.0 * sigma)),
+        "body": off & (t <= 40.0) & (d[..., 1] < -0.3) & (tan_beta > 3.0 * sigma),
+    }
+    return out
+
+
+def measure(name: str, spp: int = 32, device: str = "cpu") -> dict[str, tuple[int, float, float]]:
+    """Region -> (pixels, fast mean luminance, reference mean luminance)."""
+    cfg = case_config(name)
+    sim = OceanSimulation(cfg, device=device)
+    frame = sim.frame(0.0)
+    fast = Renderer(cfg, device=device)
+    img = fast.render(frame, 0.0).astype(np.float64)
+    masks = regions(cfg, fast, frame)
+    ref = reference.render_reference(cfg, frame, 0.0, spp=spp, seed=3,
+                                     device=device).astype(np.float64)
+    out = {}
+    for region in REGIONS:
+        m = masks[region]
+        n = int(m.sum())
+        a = float(img[m].mean(axis=0) @ LUM) if n else float("nan")
+        b = float(ref[m].mean(axis=0) @ LUM) if n else float("nan")
+        out[region] = (n, a, b)
+    return out
+
+
+@functools.cache
+def measured(name: str):
+    return measure(name, SPP)
+
+
+def _param(name, region):
+    key = (name, region)
+    if key in KNOWN:
+        return pytest.param(name, region, marks=pytest.mark.xfail(
+            strict=True, reason=f"fast / reference {KNOWN[key]} (#14's 10 % not met)"))
+    if key in BORDERLINE:
+        return pytest.param(name, region, marks=pytest.mark.xfail(
+            strict=False, reason=f"fast / reference {BORDERLINE[key]}, at the 10 % edge"))
+    return pytest.param(name, region)
+
+
+@pytest.mark.parametrize("name,region", [_param(c, r) for c in sorted(CASES) for r in REGIONS])
+def test_region_mean_agrees_with_the_reference(name, region):
+    n, a, b = measured(name)[region]
+    if n < MIN_PIXELS:
+        pytest.skip(f"{region}: {n} pixels in this view")
+    assert a / b == pytest.approx(1.0, abs=TOLERANCE), f"fast / reference {a / b:.3f} ({n} px)"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--spp", type=int, default=32)
+    ap.add_argument("cases", nargs="*", default=sorted(CASES))
+    args = ap.parse_args()
+    print("| case | " + " | ".join(REGIONS) + " |")
+    print("|---|" + "---|" * len(REGIONS))
+    for name in args.cases:
+        rows = measure(name, args.spp, args.device)
+        cells = [f"{a / b:.2f} ({n})" if n >= MIN_PIXELS else f"- ({n})"
+                 for n, a, b in rows.values()]
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
