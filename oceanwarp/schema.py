@@ -267,14 +267,17 @@ class SkyModelType(StrEnum):
 
 PREETHAM_FOG_DENSITY = 2.0e-5
 """The Preetham model's aerial perspective extinction when sky.fog_density is null [1/m]."""
+PREETHAM_TURBIDITY = 2.5
+"""The Preetham model's turbidity when sky.turbidity is null [1]."""
 
 
 class Sky(Strict):
     model: SkyModelType = F(
         SkyModelType.physical, "Sky model: physical (spectral Rayleigh, Mie and ozone "
         "atmosphere with multiple scattering, Hillaire 2020) or preetham (the 1999 fit).")
-    turbidity: StrictFloat = F(2.5, "Preetham turbidity [1] (2 clear, 10 hazy); preetham "
-                               "model only.", ge=1.7, le=10.0)
+    turbidity: StrictFloat | None = F(
+        None, "Preetham turbidity [1] (2 clear, 10 hazy) of sky.model: preetham; null is "
+        "2.5. The physical sky's aerosol load is sky.aerosol.", ge=1.7, le=10.0)
     aerosol: StrictFloat = F(
         30.0, "Aerosol load of the physical model as the meteorological visibility at sea "
         "level [km] (Koschmieder, 550 nm): 10 hazy, 30 clear (about Preetham turbidity "
@@ -300,7 +303,7 @@ class Sky(Strict):
     @field_validator("turbidity")
     @classmethod
     def _turbidity_only_preetham(cls, value, info):
-        if info.data.get("model") == SkyModelType.physical:
+        if value is not None and info.data.get("model") == SkyModelType.physical:
             raise ValueError(
                 "only for sky.model: preetham; the physical sky's aerosol load is "
                 "sky.aerosol (visibility [km]; about turbidity 2.5 -> 30, 4 -> 15.4, "

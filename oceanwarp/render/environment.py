@@ -338,8 +338,11 @@ class Environment:
 
     @classmethod
     def _preetham(cls, cfg: Config, device) -> Environment:
+        from oceanwarp.schema import PREETHAM_TURBIDITY
+
+        turbidity = PREETHAM_TURBIDITY if cfg.sky.turbidity is None else cfg.sky.turbidity
         params = sky.SkyModel.from_params(
-            cfg.sky.turbidity, cfg.sun.elevation, cfg.sun.azimuth,
+            turbidity, cfg.sun.elevation, cfg.sun.azimuth,
             sun_angular_radius_deg=0.5 * cfg.sun.angular_diameter,
             sun_temperature_k=cfg.sun.temperature, sun_intensity=cfg.sun.intensity,
             sky_intensity=cfg.sky.intensity,
