@@ -48,16 +48,27 @@ SPP = 16
 """Reference paths per pixel in the test (region means move by < 1 % from 16 to 64)."""
 KNOWN = {
     # (case, region): fast / reference measured at 64 spp (CPU), and why it is not met.
-    ("into_sun", "horizon"): "1.29: the far sea off the glint is too bright",
+    ("into_sun", "horizon"): "1.29: the far sea off the glint is too bright (HORIZON_GAP)",
     ("into_sun", "glint_halo"): "0.88",
     ("across_high_sun", "horizon"): "1.49: the far sea is too bright",
     ("away_low_sun", "horizon"): "1.40: the far sea is too bright",
-    ("storm_low_sun", "sky"): "1.28: the sky itself (rays leaving the scene) differs",
     ("storm_low_sun", "horizon"): "1.74: the far sea is too bright",
     ("storm_low_sun", "foreground"): "1.32 (25 pixels)",
     ("storm_low_sun", "glint_halo"): "1.16",
 }
 """Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
+HORIZON_GAP = """Diagnosis of the far sea (across, high sun; row 25 of 96 x 54, 800 m, view 0.4 deg
+below the horizon): the fast path's reflection (0.0108) equals the resolved surface's own
+visible faces reflecting the sky through the unresolved lobe (0.0107: exact visibility of
+the frame's displaced surface along 64 transects at 5 cm; the Smith lobe of the whole
+slope variance around the mean normal gives 0.0116), so the visible-slope statistics and
+the lobe tables are right. What the fast path lacks is the resolved waves masking the
+*reflected* ray: on the transects 14 % of the first reflections (those at ~4 deg
+elevation, which mirror the bright horizon) meet the next crest, 25 % of the reflected
+radiance; without them 0.0080, the reference with reference_bounces=2 (first reflection
+only) 0.0078, and with inter-reflection (the sea seen there) 0.0090. Smith's height-
+correlated G2 of the same slope variance keeps 93 % (separable: 87 %) where the surface
+keeps 75 %: the lobe's G2 under-masks the reflected direction at grazing view."""
 BORDERLINE = {
     ("into_sun", "mid_sea"): "1.10",
     ("across_high_sun", "mid_sea"): "1.10",
@@ -77,7 +88,12 @@ def regions(cfg, fast: Renderer, frame) -> dict[str, np.ndarray]:
     the sea's total slope deviation sigma (core beta < sigma, halo sigma..2.5 sigma);
     off the glint the sea by distance (horizon > 300 m, mid 40-300 m, foreground < 40 m)
     and the body where the foreground is seen steeply (d.y < -0.3) and far from the
-    glint (beta > 3 sigma)."""
+    glint (beta > 3 sigma). The sky leaves out the pixels within 1.5 pixels of the sun
+    disk: the fast path's fixed render.samples pattern point-samples a disk about one
+    pixel wide (96 x 54 at 50 deg: 0.93 deg a pixel, the disk 0.53 deg) of ~1e4 times
+    the sky's radiance, so which pixel holds how much of it is aliasing, not shading
+    (measured on the storm view at sun 15 deg: the two rows it falls in read 0.73 and
+    11.7 of the reference, every other sky row 0.998-1.002)."""
     centre = cfg.render.model_copy(update={"samples": 1})
     d, _ = camera.ray_directions(cfg.camera, centre)
     d = d.astype(np.float64)
@@ -90,11 +106,14 @@ def regions(cfg, fast: Renderer, frame) -> dict[str, np.ndarray]:
     tan_beta = np.sqrt(np.maximum(1.0 - h[..., 1] ** 2, 0.0)) / np.maximum(h[..., 1], 1e-9)
     total = frame.unresolved_slope_variance[0][1] if frame.unresolved_slope_variance else 0.02
     sigma = math.sqrt(0.5 * total)
+    pixel = 2.0 * math.tan(math.radians(0.5 * cfg.camera.fov)) / cfg.render.height
+    cos_sun = math.cos(math.radians(0.5 * cfg.sun.angular_diameter) + 1.5 * pixel)
+    near_sun = (d @ sun) > cos_sun
     core = sea & (tan_beta < sigma) & (sun[1] > 0.0)
     halo = sea & ~core & (tan_beta < 2.5 * sigma) & (sun[1] > 0.0)
     off = sea & ~core & ~halo
     out = {
-        "sky": ~sea & (d[..., 1] > 0.02),
+        "sky": ~sea & (d[..., 1] > 0.02) & ~near_sun,
         "glint_core": core,
         "glint_halo": halo,
         "horizon": off & (t > 300.0),
