@@ -68,7 +68,13 @@ elevation, which mirror the bright horizon) meet the next crest, 25 % of the ref
 radiance; without them 0.0080, the reference with reference_bounces=2 (first reflection
 only) 0.0078, and with inter-reflection (the sea seen there) 0.0090. Smith's height-
 correlated G2 of the same slope variance keeps 93 % (separable: 87 %) where the surface
-keeps 75 %: the lobe's G2 under-masks the reflected direction at grazing view."""
+keeps 75 %: the lobe's G2 under-masks the reflected direction at grazing view.
+The storm (choppiness 1.6, view 0.5-2 deg down) adds a second gap: its visible faces
+themselves lean further toward the eye than Smith's Gaussian of the spectrum's slope
+variance (mean visible n.z 0.23, albedo 0.26 against the lobe's 0.35; exact-visible /
+Smith lobe 0.68-0.81 at 0.5-2 deg), then the next crests take 23 % of what they reflect:
+the displaced surface's slope statistics are not the spectrum's Gaussian (its slope
+variance 0.037 resolved against the spectrum's 0.049, kurtosis 3.6)."""
 BORDERLINE = {
     ("into_sun", "mid_sea"): "1.10",
     ("across_high_sun", "mid_sea"): "1.10",
