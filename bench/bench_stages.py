@@ -19,6 +19,8 @@ no kernel edited:
 - display: exposure and the OCIO display LUT (`FrameRenderer.display`);
 - write: the EXR and the PNG of the frame (`FRAME_OUTPUTS`, atomic, read back whole).
 
+Every pixel gets every sample here (``render.adaptive: false`` where the schema has it):
+the breakdown is of the uniform frame, the baseline adaptive sampling is held to.
 The physical limit: march steps per pixel (`Renderer.march_steps()`, the last sample's
 march + refinement steps; beam steps apart), ns per step per core (march thread-seconds
 over those steps), and the part of a 4-spp frame spent where a second sample was not
@@ -242,6 +244,10 @@ def run(quick: bool = False) -> dict:
     repeats = 3 if quick else 5
     results = {"width": w, "height": h, "repeats": repeats, "spp": {}}
     size = [f"render.width={w}", f"render.height={h}"]
+    from oceanwarp.schema import Render
+
+    if "adaptive" in Render.model_fields:  # the uniform frame: every pixel every sample
+        size.append("render.adaptive=false")
     cfgs = {spp: load(ROOT / "configs" / "default.yaml", [*size, f"render.samples={spp}"])
             for spp in (1, 4)}
     with LaunchTimer() as timer, tempfile.TemporaryDirectory() as tmp:
