@@ -543,13 +543,14 @@ class Render(Strict):
     samples: StrictInt = F(1, "Samples per pixel [1]; with render.adaptive the most a pixel "
                            "gets.", ge=1, le=1024)
     adaptive: StrictBool = F(True, "Adaptive sampling: every pixel is shaded once at its "
-                             "centre, and only pixels near an edge of that image (contrast "
-                             "above render.adaptive_threshold, another object) get all "
-                             "render.samples samples; false samples every pixel alike.")
+                             "centre, and only pixels where that image is not smooth (see "
+                             "render.adaptive_threshold) or a neighbour sees another object "
+                             "get all render.samples samples; false samples every pixel "
+                             "alike.")
     adaptive_threshold: StrictFloat = F(
-        0.03, "Contrast between neighbouring pixels' tonemapped luminance sqrt(y / (1 + y)) "
-        "(y the exposed luminance) above which adaptive sampling refines them [1].",
-        ge=0.0, le=1.0)
+        0.005, "Largest difference between a pixel's tonemapped luminance sqrt(y / (1 + y)) "
+        "(y the exposed luminance) and the mean of its 8 neighbours' that adaptive sampling "
+        "leaves at one sample [1]; 0 refines every pixel.", ge=0.0, le=1.0)
     filter: Filter = F(Filter.box, "Pixel reconstruction filter.")
     filter_width: StrictFloat = F(1.0, "Gaussian filter standard deviation [px].", gt=0.0, le=4.0)
     exposure: StrictFloat = F(0.0, "Exposure over a sunny-16 daylight camera (EV100 = 15, about "

@@ -128,7 +128,8 @@ def test_samples_pass_refines_silhouettes_and_glints_and_leaves_the_open_sky_alo
 def test_adaptive_quality_against_64_spp_is_no_worse_than_uniform():
     """configs/default.yaml at 320x180, 4 spp: the adaptive frame's mean absolute error
     (display values) and mean FLIP against a 64-spp uniform frame are at most 3 % above
-    the uniform 4-spp frame's (measured: MAE 6 % and FLIP 1 % below it)."""
+    the uniform 4-spp frame's (measured: MAE 9 % and FLIP 0.2 % below it, 38 % of the
+    pixels refined)."""
     from oceanwarp.ocean.simulate import make_ocean
     from oceanwarp.regress.compare import flip
 

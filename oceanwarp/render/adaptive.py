@@ -2,31 +2,39 @@
 
 With ``render.adaptive`` (and ``render.samples`` > 1) the renderer first shades every
 pixel once at its centre -- the 1-spp image, whose horizon is already integrated by
-coverage over the whole pixel (`camera.horizon_split`) -- and then only the pixels whose
-neighbourhood shows an edge get the full sample pattern of ``render.samples`` samples
-(which replaces the centre). The decision, from the centre image only (so it depends on
-neither the thread split nor the device):
+coverage over the whole pixel (`camera.horizon_split`) -- and then only the pixels where
+that image is not smooth get the full sample pattern of ``render.samples`` samples, which
+replaces the centre. The decision, from the centre image only (so it depends on neither
+the thread split nor the device):
 
 1. `tonemapped_luminance`: each pixel's luminance in a display-like space,
    v = sqrt(y / (1 + y)), y = 2^EV Y with EV the display exposure and Y the Rec. 709
-   luminance: a Reinhard curve (Reinhard et al. 2002) with a gamma of 2, close to the
-   ACES/sRGB display transform's response in the range where a viewer sees differences
-   (a contrast of 0.03 there is about 8 codes of an 8-bit display).
-2. `neighbour_contrast`: a pixel is flagged where v differs from any of its 8
-   neighbours by more than ``render.adaptive_threshold``, or where a neighbour sees
-   another scene object (or none): silhouettes of crests and objects, glints, foam
-   edges, the sun's disk.
-3. `dilated_groups`: a lane group (``lanes`` adjacent pixels of a row, the march's unit:
-   `march.CPU_LANES` on the CPU, one pixel on CUDA) is refined where a flagged pixel lies
-   in it or next to it (a 1-pixel dilation: an edge between two pixel centres can cross
-   either pixel's square).
+   luminance: a Reinhard curve (Reinhard et al. 2002, "Photographic tone reproduction
+   for digital images") with a gamma of 2; on configs/default.yaml its correlation with
+   the luminance of the real display transform (ACES through OCIO) is 0.9993.
+2. `neighbour_laplacian_kernel`: a pixel is flagged where v differs from the mean of
+   its 8 neighbours by more than ``render.adaptive_threshold`` -- the discrete Laplacian,
+   the error a centre sample makes of a smooth image (a linear gradient, which the
+   centre samples exactly, is not flagged; on the sky the centre frame is closer to a
+   64-spp frame than uniform 4 spp is) -- or where a neighbour sees another scene object
+   (silhouettes). Crest silhouettes, glints, foam edges and the sun's disk show as a
+   Laplacian.
+3. `flagged_groups_kernel`: a lane group (``lanes`` adjacent pixels of a row, the
+   march's unit: `march.CPU_LANES` on the CPU, one pixel on CUDA) is refined where it
+   holds a flagged pixel: the lanes march in lock-step, so its other pixels cost little
+   more. (A 1-pixel dilation of the flags measured no better for its cost: at 1080p
+   0.353 of the pixels refined for FLIP 0.00593 against 0.280 for 0.00613 without it,
+   where the Laplacian gets 0.00562 at 0.394.)
 
 The refined groups are marched and shaded as a list (`march.launch_march`'s
 ``group_list``, `renderer.shade_kernel`'s list mode), each group with the same arithmetic
-as in a uniform render, so a refined pixel is bit for bit the uniform render's pixel.
+as in a uniform render, so a refined pixel is bit for bit the uniform render's pixel and
+an unrefined one the 1-spp render's (tests/test_adaptive.py).
 
-Measured on ``configs/default.yaml`` (README, Rendering): against a 64-spp frame the
-adaptive frame's mean absolute error and FLIP are no worse than uniform 4 spp's.
+Measured (README, Rendering; bench/bench_adaptive.py): on configs/default.yaml at 4 spp
+the adaptive frame's mean absolute error and FLIP against a 64-spp frame are no worse
+than uniform 4 spp's with about 38 % of the pixels refined; those are the sea's, whose
+waves vary at the pixel scale.
 """
 
 from __future__ import annotations
@@ -57,12 +65,14 @@ def tonemapped_luminance_kernel(image: wp.array2d(dtype=wp.vec3), exposure: floa
 
 
 @wp.kernel
-def neighbour_contrast_kernel(tone: wp.array2d(dtype=float),
-                              object_hits: wp.array2d(dtype=wp.vec2), object_count: int,
-                              threshold: float, row0: int, row_step: int,
-                              flags: wp.array2d(dtype=wp.int32)):
-    """1 where a pixel's tone differs from one of its 8 neighbours' by more than
-    ``threshold`` or a neighbour sees another object, else 0 (rows row0 + i row_step)."""
+def neighbour_laplacian_kernel(tone: wp.array2d(dtype=float),
+                               object_hits: wp.array2d(dtype=wp.vec2), object_count: int,
+                               threshold: float, row0: int, row_step: int,
+                               flags: wp.array2d(dtype=wp.int32)):
+    """1 where a pixel's tone differs from the mean of its 8 neighbours (past the image's
+    border the opposite neighbour mirrored through the pixel) by more than ``threshold`` -- the discrete Laplacian, the error of a centre
+    sample of a smooth image -- or a neighbour sees another object, else 0 (rows
+    row0 + i row_step)."""
     i, col = wp.tid()
     row = row0 + i * row_step
     h = tone.shape[0]
@@ -72,36 +82,39 @@ def neighbour_contrast_kernel(tone: wp.array2d(dtype=float),
     if object_count > 0:
         oid = object_hits[row, col][1]
     flag = wp.int32(0)
+    total = wp.float32(0.0)
     for dy in range(-1, 2):
         for dx in range(-1, 2):
-            r = row + dy
-            c = col + dx
-            if r >= 0 and r < h and c >= 0 and c < w:
-                if wp.abs(tone[r, c] - v) > threshold:
-                    flag = 1
-                if object_count > 0:
-                    if object_hits[r, c][1] != oid:
-                        flag = 1
+            if dx != 0 or dy != 0:
+                r = row + dy
+                c = col + dx
+                if r >= 0 and r < h and c >= 0 and c < w:
+                    total += tone[r, c]
+                    if object_count > 0:
+                        if object_hits[r, c][1] != oid:
+                            flag = 1
+                else:
+                    # Past the border: the opposite neighbour mirrored through the pixel
+                    # (linear extrapolation, so a gradient is not an edge there either).
+                    ro = wp.clamp(row - dy, 0, h - 1)
+                    co = wp.clamp(col - dx, 0, w - 1)
+                    total += 2.0 * v - tone[ro, co]
+    if wp.abs(total * 0.125 - v) > threshold:
+        flag = 1
     flags[row, col] = flag
 
 
 @wp.kernel
-def dilated_groups_kernel(flags: wp.array2d(dtype=wp.int32), lanes: int, row0: int,
+def flagged_groups_kernel(flags: wp.array2d(dtype=wp.int32), lanes: int, row0: int,
                           row_step: int, groups: wp.array2d(dtype=wp.int32)):
-    """1 for a group of ``lanes`` pixels of a row with a flagged pixel in it or next to it
-    (rows row0 + i row_step; ``groups`` is height x ceil(width / lanes))."""
+    """1 for a group of ``lanes`` pixels of a row with a flagged pixel in it (rows
+    row0 + i row_step; ``groups`` is height x ceil(width / lanes))."""
     i, g = wp.tid()
     row = row0 + i * row_step
-    h = flags.shape[0]
-    w = flags.shape[1]
-    c0 = wp.max(g * lanes - 1, 0)
-    c1 = wp.min(g * lanes + lanes + 1, w)
-    r0 = wp.max(row - 1, 0)
-    r1 = wp.min(row + 2, h)
+    c1 = wp.min(g * lanes + lanes, flags.shape[1])
     any_flag = wp.int32(0)
-    for r in range(r0, r1):
-        for c in range(c0, c1):
-            any_flag = any_flag | flags[r, c]
+    for c in range(g * lanes, c1):
+        any_flag = any_flag | flags[row, c]
     groups[row, g] = any_flag
 
 
@@ -117,21 +130,21 @@ def tonemapped_luminance_rows(image: wp.array, exposure: float, tone: wp.array, 
                   device=device)
 
 
-def neighbour_contrast_rows(tone: wp.array, object_hits: wp.array, object_count: int,
-                            threshold: float, flags: wp.array, row0: int, rows: int,
-                            row_step: int, *, device) -> None:
-    """`neighbour_contrast_kernel` over rows row0 + i row_step, i < rows."""
+def neighbour_laplacian_rows(tone: wp.array, object_hits: wp.array, object_count: int,
+                             threshold: float, flags: wp.array, row0: int, rows: int,
+                             row_step: int, *, device) -> None:
+    """`neighbour_laplacian_kernel` over rows row0 + i row_step, i < rows."""
     if rows > 0:
-        wp.launch(neighbour_contrast_kernel, dim=(rows, tone.shape[1]),
+        wp.launch(neighbour_laplacian_kernel, dim=(rows, tone.shape[1]),
                   inputs=[tone, object_hits, int(object_count), float(threshold), int(row0),
                           int(row_step), flags], device=device)
 
 
-def dilated_groups_rows(flags: wp.array, lanes: int, groups: wp.array, row0: int, rows: int,
+def flagged_groups_rows(flags: wp.array, lanes: int, groups: wp.array, row0: int, rows: int,
                         row_step: int, *, device) -> None:
-    """`dilated_groups_kernel` over rows row0 + i row_step, i < rows."""
+    """`flagged_groups_kernel` over rows row0 + i row_step, i < rows."""
     if rows > 0:
-        wp.launch(dilated_groups_kernel, dim=(rows, groups.shape[1]),
+        wp.launch(flagged_groups_kernel, dim=(rows, groups.shape[1]),
                   inputs=[flags, int(lanes), int(row0), int(row_step), groups], device=device)
 
 
@@ -164,5 +177,5 @@ def sample_counts(groups: np.ndarray, lanes: int, width: int, samples: int) -> n
     return np.where(px, float(samples), 1.0).astype(np.float32)
 
 
-__all__ = ["dilated_groups_rows", "group_list", "neighbour_contrast_rows", "sample_counts",
+__all__ = ["flagged_groups_rows", "group_list", "neighbour_laplacian_rows", "sample_counts",
            "split_groups", "tonemapped_luminance", "tonemapped_luminance_rows"]

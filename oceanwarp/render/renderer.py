@@ -903,13 +903,13 @@ class Renderer:
                                            device=self.device)
 
     def _contrast_band(self, row0: int, rows: int, row_step: int) -> None:
-        adaptive.neighbour_contrast_rows(self._tone, self._object_hits, self.objects.count,
-                                         float(self.cfg.render.adaptive_threshold),
-                                         self._flags, row0, rows, row_step,
-                                         device=self.device)
+        adaptive.neighbour_laplacian_rows(self._tone, self._object_hits, self.objects.count,
+                                          float(self.cfg.render.adaptive_threshold),
+                                          self._flags, row0, rows, row_step,
+                                          device=self.device)
 
     def _groups_band(self, row0: int, rows: int, row_step: int) -> None:
-        adaptive.dilated_groups_rows(self._flags, self.lanes, self._refined, row0, rows,
+        adaptive.flagged_groups_rows(self._flags, self.lanes, self._refined, row0, rows,
                                      row_step, device=self.device)
 
     def _refine(self, cam, mp, sh, fields, groups: wp.array) -> None:
@@ -950,7 +950,7 @@ class Renderer:
                 kernels.append(march.beam_kernel(self.lanes, cascades))
             if self.adaptive:
                 kernels += [march.march_kernel(self.lanes, cascades, True),
-                            adaptive.neighbour_contrast_kernel]
+                            adaptive.neighbour_laplacian_kernel]
                 if self.lanes > 1:
                     kernels.append(march.beam_kernel(self.lanes, cascades, True))
             kernels += self._extra_kernels()
@@ -991,7 +991,7 @@ class Renderer:
                           for band in self._bands], "render", inline=False)
         parallel.run_all([functools.partial(self._groups_band, *band)
                           for band in self._bands], "render", inline=False)
-        self._refined_host = self._refined.numpy()
+        self._refined_host = np.array(self._refined.numpy(), copy=True)
         entries = adaptive.group_list(self._refined_host)
         parts = adaptive.split_groups(entries, self.threads, march.BEAMS)
         lists = [wp.array(p, dtype=wp.int32, device=self.device) for p in parts]
