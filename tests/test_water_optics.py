@@ -115,8 +115,9 @@ def test_rgb_equivalent_medium_has_the_spectral_body(chl):
     if chl >= 0.05:
         # Gordon's rrs of the channel means is 22-28 % too bright for clear water
         # (Jensen: rrs(u) of the means is not the mean of rrs(u)), within 6 % of the
-        # spectral body from Chl 0.3 on: the scale on G and B stays in [0.7, 1.1].
-        assert np.all((k[1:] > 0.7) & (k[1:] < 1.1)), k
+        # spectral body from Chl 0.3 on, and this medium's transport gain (0.80-0.93)
+        # asks for more: the scale on G and B stays in [0.8, 1.3] (measured 0.86-1.23).
+        assert np.all((k[1:] > 0.8) & (k[1:] < 1.3)), k
 
 
 def test_gordon_inverse():
@@ -132,13 +133,14 @@ def test_absorption_override_is_kept_and_the_body_follows_it():
     m = optics.water_medium(w)
     assert m.absorption == (0.5, 0.1, 0.05)
     # The equivalent scattering is the water's own: the override changes a alone, so
-    # the body is Gordon's of (override a, the same b_b), darker where a grew.
+    # the body is Gordon's (with the medium's gain) of (override a, the same b_b), darker
+    # where a grew.
     plain = optics.water_medium(Water(chlorophyll=1.0))
     assert m.backscattering == plain.backscattering
     bb = np.array(m.backscattering)
-    np.testing.assert_allclose(optics.water_body_rrs_rgb(w),
-                               optics.gordon_body_rrs(bb / (np.array(m.absorption) + bb)),
-                               rtol=1e-12)
+    gain = optics.transport_gain(m.molecular_backscatter_share, 1.0)
+    np.testing.assert_allclose(optics.water_body_rrs_rgb(w), gain * optics.gordon_body_rrs(
+        bb / (np.array(m.absorption) + bb)), rtol=1e-12)
     # a: green 0.1 > 0.066 /m (darker), blue 0.05 < 0.061 /m (brighter).
     assert m.body_rrs[1] < plain.body_rrs[1] and m.body_rrs[2] > plain.body_rrs[2]
 
@@ -247,14 +249,31 @@ def test_rendered_body_is_the_deep_reflectance_and_below_one_minus_fresnel():
     f_sun = brdf.fresnel_dielectric_np(np.array([mu]), np.array([1.333]))[0]
     from oceanwarp.render.renderer import _fresnel_albedo, _refracted_sky_cosine
 
-    # The path-length factors (mu_i + 1) / (mu_i + mu_v) of `renderer._body`.
+    # The path-length factors (mu_i + 1) / (mu_i + mu_v) and gains of `renderer._body`.
     mu_v = math.sqrt(1.0 - 0.5 / 1.333**2)
     mu_s = math.sqrt(1.0 - (1.0 - mu * mu) / 1.333**2)
     mu_k = _refracted_sky_cosine(1.333)
     assert 0.8 < mu_k < 0.9
-    e_below = (sun * mu * (1.0 - f_sun) * (mu_s + 1.0) / (mu_s + mu_v)
-               + sky * (1.0 - _fresnel_albedo(1.333)) * (mu_k + 1.0) / (mu_k + mu_v))
-    expected = rrs * e_below * (1.0 - f_view) / 1.333**2
+    medium = optics.water_medium(Water(chlorophyll=0.05))
+    g_sun, g_sky = optics.body_gain(medium, mu_s), optics.body_gain(medium, mu_k)
+    e_below = (sun * g_sun * mu * (1.0 - f_sun) * (mu_s + 1.0) / (mu_s + mu_v)
+               + sky * g_sky * (1.0 - _fresnel_albedo(1.333)) * (mu_k + 1.0) / (mu_k + mu_v))
+    # ... plus the molecular single scattering's azimuth structure (the sun ahead here:
+    # scattering angles nearer 90 degrees than the azimuth's mean, -7 % in green), at the
+    # central view: E_0 b_w (p_w(psi) - <p_w>) / (c (mu_s + mu_v)).
+    n = 1.333
+    d = np.array([0.0, -1.0, -1.0]) / math.sqrt(2.0)
+    w_up = -np.array([d[0] / n, -mu_v, d[2] / n])
+    l = np.asarray(pr.sky.sun_dir, dtype=np.float64)
+    cos_psi = float(np.dot([-l[0] / n, -mu_s, -l[2] / n], w_up))
+    k = optics.MOLECULAR_PHASE_ANISOTROPY
+    dp = 3.0 * k / (4.0 * math.pi * (3.0 + k)) * (
+        cos_psi**2 - (mu_s**2 * mu_v**2 + 0.5 * (1.0 - mu_s**2) * (1.0 - mu_v**2)))
+    b = np.array(medium.scattering)
+    b_w = np.array(medium.molecular_fraction) * b
+    azimuth = sun * mu * (1.0 - f_sun) * b_w * dp / ((np.array(medium.absorption) + b)
+                                                      * (mu_s + mu_v))
+    expected = (rrs * e_below + azimuth) * (1.0 - f_view) / n**2
     np.testing.assert_allclose(body.mean(axis=0), expected, rtol=0.02)
     assert np.all(body[:, 2] > body[:, 1]) and np.all(body[:, 1] > body[:, 0])
 
@@ -344,24 +363,37 @@ def _mc_upwelling(a, b, f_mol, g, mu_sun, bins, photons, seed):
     return tally / photons / (math.pi * (bins[1:] ** 2 - bins[:-1] ** 2))
 
 
-@pytest.mark.parametrize("chl, wavelengths, tol", [(0.05, (440.0, 490.0, 550.0), 0.08),
-                                                    (1.0, (440.0, 550.0), 0.15)])
-def test_fast_body_against_monte_carlo_of_the_same_medium(chl, wavelengths, tol):
-    # The fast path's L_u(0-) / E_d(0-) toward the refracted views that can leave the
-    # water (cosine 0.7-1: inside Snell's window), under a 30 degree sun: Gordon's rrs
-    # with the returning light, times the path-length factor of `renderer._body`, against
-    # the Monte Carlo of the same IOPs and phase functions. 80k photons: the MC's own
-    # noise is a few % (seed to seed); measured fast / MC 1.00-1.06 for Chl 0.05 and
-    # 0.91-1.07 for Chl 1 (its forward-peaked particles make the view dependence
-    # stronger than the factor; without the factor the oblique bin is 0.78-0.89).
+@pytest.mark.parametrize("chl", [0.05, 1.0])
+@pytest.mark.parametrize("mu_sun", [1.0, 0.75])
+def test_fast_body_against_monte_carlo_of_the_same_medium(chl, mu_sun):
+    # The fast path's L_u(0-) / E_d(0-) of the RGB-equivalent medium (G and B) toward the
+    # refracted views that leave the water (cosine 0.7-1, inside Snell's window) for light
+    # arriving at cosine mu_sun under water: `WaterMedium.body_rrs` times the path-length
+    # factor and `optics.body_gain`, against the independent Monte Carlo of the same
+    # coefficients and phase functions. 150k photons: the MC's own noise is 2-3 % per bin
+    # (seed to seed). The mean over the two view bins within 8 % (the fit's residual plus
+    # that noise; measured 0.98-1.06), each bin within 12 % (the view dependence is single
+    # scattering's path-length factor; measured 0.95-1.10). Gordon's rrs with the factor
+    # alone was 1.25x the MC for Chl 1's green under a zenith sun (HG's flat backward lobe).
     bins = np.array([0.7, 0.85, 1.0])
-    mu_sun = math.sqrt(1.0 - (1.0 - 0.25) / 1.333**2)  # 30 degree sun, refracted
-    for wl in wavelengths:
-        a, b, bb = (float(x[0]) for x in optics.water_iops_spectral(np.array([wl]), chl))
-        b_w = float(optics.seawater_scattering(np.array([wl]))[0])
-        g = optics.henyey_greenstein_g((bb - 0.5 * b_w) / (b - b_w))
-        mc = _mc_upwelling(a, b, b_w / b, g, mu_sun, bins, 80000, seed=int(wl))
-        rrs = float(optics.water_rrs_spectral(np.array([wl]), chl)[0])
-        mu_v = 0.5 * (bins[1:] + bins[:-1])
-        fast = rrs / (1.0 - 1.7 * rrs) * (mu_sun + 1.0) / (mu_sun + mu_v)
-        np.testing.assert_allclose(fast, mc, rtol=tol)
+    mu_v = 0.5 * (bins[1:] + bins[:-1])
+    m = optics.water_medium(Water(chlorophyll=chl))
+    gain = optics.body_gain(m, mu_sun)
+    for c in (1, 2):
+        mc = _mc_upwelling(m.absorption[c], m.scattering[c], m.molecular_fraction[c],
+                           m.particle_g[c], mu_sun, bins, 150_000, seed=7 + c)
+        fast = m.body_rrs[c] * gain[c] * (mu_sun + 1.0) / (mu_sun + mu_v)
+        assert fast.mean() == pytest.approx(mc.mean(), rel=0.08), (c, fast / mc)
+        np.testing.assert_allclose(fast, mc, rtol=0.12)
+
+
+def test_transport_gain_fit():
+    # The fit's shape: high suns send back less than Gordon's rrs with the path-length
+    # factor (HG's flat backward lobe), the more the particles backscatter; a low sun more.
+    for s in (0.0, 0.5, 1.0):
+        assert 0.75 < float(optics.transport_gain(s, 1.0)) < 1.0
+        assert float(optics.transport_gain(s, 0.7)) > float(optics.transport_gain(s, 1.0))
+    assert float(optics.transport_gain(0.0, 1.0)) < float(optics.transport_gain(1.0, 1.0))
+    g0 = optics.body_gain(optics.water_medium(Water(chlorophyll=1.0)), 0.8)
+    g1 = optics.body_gain(optics.water_medium(Water(chlorophyll=0.05)), 0.8)
+    assert np.all(g0[1:] > g1[1:]) and np.all(g1[1:] > 1.0)

@@ -400,9 +400,11 @@ class WaterMedium:
 
     An RGB-equivalent medium of the spectral water: its absorption reproduces the spectral
     transmittance over 0-10 m (`effective_absorption_rgb`) and its scattering the spectral
-    body colour (`water_body_rrs_rgb`): the channel means of b and b_b (`band_average_rgb`)
-    are scaled per channel by ``scattering_scale`` so that Gordon et al.'s (1988) rrs of
-    the channel's u = b_b / (a + b_b), with Lee et al.'s (2002) returning light, equals the
+    body colour (`water_body_rrs_spectral_rgb`): the channel means of b and b_b
+    (`band_average_rgb`) are scaled per channel by ``scattering_scale`` so that the light
+    this medium's own phase functions send back (`body_rrs`: Gordon et al.'s 1988 rrs of
+    the channel's u = b_b / (a + b_b), Lee et al.'s 2002 returning light, and
+    `transport_gain`, the Monte Carlo calibration of these phase functions) equals the
     spectrally integrated one (`_equivalent_scattering`). Both the fast path's body and the
     reference integrator's transport read these numbers.
 
@@ -439,12 +441,22 @@ class WaterMedium:
         return tuple(a + b for a, b in zip(self.absorption, self.scattering, strict=True))
 
     @property
+    def molecular_backscatter_share(self) -> np.ndarray:
+        """s = (b_w / 2) / b_b: the share of backscattering by the water itself [1]."""
+        b = np.asarray(self.scattering, dtype=np.float64)
+        bb = np.asarray(self.backscattering, dtype=np.float64)
+        mol = 0.5 * np.asarray(self.molecular_fraction, dtype=np.float64) * b
+        return np.where(bb > 0.0, mol / np.maximum(bb, 1e-30), 1.0)
+
+    @property
     def body_rrs(self) -> np.ndarray:
-        """L_u(0-) / E_d(0-) [1/sr] of the optically deep body: `gordon_body_rrs` of the
-        channels' u = b_b / (a + b_b)."""
+        """L_u(0-) / E_d(0-) [1/sr] of the optically deep body for the sun at the zenith,
+        over the refracted views 0.7-1: `gordon_body_rrs` of the channels' u = b_b / (a +
+        b_b) times `transport_gain` at cosine 1 (this medium's phase functions)."""
         a = np.asarray(self.absorption, dtype=np.float64)
         bb = np.asarray(self.backscattering, dtype=np.float64)
-        return gordon_body_rrs(np.where(a + bb > 0.0, bb / np.maximum(a + bb, 1e-30), 0.0))
+        u = np.where(a + bb > 0.0, bb / np.maximum(a + bb, 1e-30), 0.0)
+        return gordon_body_rrs(u) * transport_gain(self.molecular_backscatter_share, 1.0)
 
 
 @functools.lru_cache(maxsize=8)
@@ -506,7 +518,9 @@ def _water_medium(chl: float, cdom_ratio: float, override: tuple | None) -> Wate
     # so that the ``water.absorption`` override changes a alone (and the body with it).
     fitted = (effective_absorption_rgb() if chl == 0.0 else
               _effective_absorption(tuple(float(x) for x in DEFAULT_FIT_DEPTHS_M), key))
-    k = _equivalent_scattering(fitted, bb_rgb, _body_rrs_rgb(chl, cdom_ratio))
+    share = np.where(bb_rgb > 0.0, 0.5 * bw_rgb / np.maximum(bb_rgb, 1e-30), 1.0)
+    gain = transport_gain(share, 1.0)
+    k = _equivalent_scattering(fitted, bb_rgb, _body_rrs_rgb(chl, cdom_ratio) / gain)
     as_t = lambda x: tuple(float(v) for v in x)  # noqa: E731
     return WaterMedium(
         chlorophyll=chl, absorption=as_t(absorption), scattering=as_t(k * b_rgb),
@@ -516,12 +530,14 @@ def _water_medium(chl: float, cdom_ratio: float, override: tuple | None) -> Wate
 
 
 def _equivalent_scattering(a_rgb, bb_rgb, body_rgb) -> np.ndarray:
-    """Per channel the k >= 0 with `gordon_body_rrs`(k b_b / (a + k b_b)) = ``body_rgb``:
-    the u that Gordon's quadratic and Lee's return give the spectral body (`gordon_u`),
-    then b_b' = u a / (1 - u). Jensen's inequality and the channel weights make the
-    spectral body 22-28 % darker than Gordon's rrs of the channel means for clear water
-    (Chl 0.05, G and B), within 3 % of it for Chl 0.3-5; the red of clear water's body
-    lies outside the sRGB gamut (0 after clipping), so its k is 0."""
+    """Per channel the k >= 0 with `gordon_body_rrs`(k b_b / (a + k b_b)) = ``body_rgb``
+    (the spectral body over `transport_gain`; k leaves the backscatter share s alone):
+    the u that Gordon's quadratic and Lee's return give it (`gordon_u`), then
+    b_b' = u a / (1 - u). Jensen's inequality and the channel weights make the spectral
+    body 22-28 % darker than Gordon's rrs of the channel means for clear water (Chl 0.05,
+    G and B), within 3 % of it for Chl 0.3-5; the gain (0.80-0.93) then asks for more
+    backscattering. The red of clear water's body lies outside the sRGB gamut (0 after
+    clipping), so its k is 0."""
     a = np.asarray(a_rgb, dtype=np.float64)
     bb = np.asarray(bb_rgb, dtype=np.float64)
     u = gordon_u(np.asarray(body_rgb, dtype=np.float64))
@@ -563,6 +579,41 @@ LEE_2002_INTERNAL_REFLECTION = 1.7
 """The 1.7 of Rrs = 0.52 rrs / (1 - 1.7 rrs) [sr] (Lee et al. 2002)."""
 LEE_2002_TRANSMISSION = 0.52
 """The 0.52 of Rrs = 0.52 rrs / (1 - 1.7 rrs) [1] (Lee et al. 2002)."""
+
+
+# The transport of *this* medium (molecular 1 + 0.835 cos^2 and Henyey-Greenstein particles
+# of the backscattering ratio's g ~ 0.95) against Gordon's fit (made for measured ocean phase
+# functions): L_u(0-) / E_d(0-) = gordon_body_rrs(u) (mu_i + 1) / (mu_i + mu_v) G(s, mu_i),
+# G = (A0 + A1 s) (1 + (B0 + B1 (1 - s)) (1 - mu_i)), s the molecular share of b_b and mu_i
+# the cosine of the light under water. Least-squares fit (tools/fit_water_body.py) to the
+# independent Monte Carlo of tests/test_water_optics.py (`_mc_upwelling`, 300k photons)
+# of the RGB media of Chl 0-3 mg/m^3 (G and B), refracted sun cosines 0.7-1, the mean over
+# the refracted views 0.7-1 (the Snell window's centre): residuals within 5 % (the media
+# made with these constants; a second pass moved the gain by < 2 %). HG's
+# backscatter lobe is flat toward 180 degrees, so high suns send back less than Gordon's
+# 0.0949 u and low suns more, the more so the more the particles backscatter.
+TRANSPORT_A = (0.8230, 0.0951)
+"""(A0, A1) of the zenith-sun gain A0 + A1 s [1] (fitted, see above)."""
+TRANSPORT_B = (0.0267, 1.4261)
+"""(B0, B1) of the sun-angle slope B0 + B1 (1 - s) [1] (fitted, see above)."""
+
+
+def transport_gain(share, mu_i) -> np.ndarray:
+    """G(s, mu_i) [1]: this medium's body over Gordon's with the path-length factor, for
+    light arriving under water at cosine ``mu_i``, s = ``share`` the molecular share of
+    backscattering (the fit above)."""
+    s = np.clip(np.asarray(share, dtype=np.float64), 0.0, 1.0)
+    a0, a1 = TRANSPORT_A
+    b0, b1 = TRANSPORT_B
+    return (a0 + a1 * s) * (1.0 + (b0 + b1 * (1.0 - s)) * (1.0 - float(mu_i)))
+
+
+def body_gain(medium: WaterMedium, mu_i: float) -> np.ndarray:
+    """Per channel G(s, mu_i) / G(s, 1) [1]: how the body of light arriving at cosine
+    ``mu_i`` under water exceeds `WaterMedium.body_rrs` (the zenith sun's), beside the
+    path-length factor."""
+    s = medium.molecular_backscatter_share
+    return transport_gain(s, mu_i) / transport_gain(s, 1.0)
 
 
 def gordon_body_rrs(u) -> np.ndarray:
@@ -629,9 +680,10 @@ def water_body_rrs_spectral_rgb(water_cfg) -> np.ndarray:
 
 def water_body_rrs_rgb(water_cfg) -> np.ndarray:
     """L_u(0-) / E_d(0-) [1/sr] of the optically deep body, per linear-sRGB channel, as
-    the renderer uses it: `WaterMedium.body_rrs` of `water_medium` (Gordon's rrs of the
-    RGB-equivalent medium), which is `water_body_rrs_spectral_rgb` exactly unless
+    the renderer uses it: `WaterMedium.body_rrs` of `water_medium` (the RGB-equivalent
+    medium's own body), which is `water_body_rrs_spectral_rgb` exactly unless
     ``water.absorption`` overrides the absorption (then the body follows the override).
-    The renderer multiplies it by the irradiance that enters the water.
+    The renderer multiplies it by the irradiance that enters the water, the path-length
+    factor and `body_gain`.
     """
     return water_medium(water_cfg).body_rrs

@@ -68,7 +68,6 @@ from oceanwarp.render.renderer import (
     _face,
     _filtered_surface,
     _ipow,
-    _sea_blocking,
     _seabed,
     _slope_cov_above,
     _transmittance,
@@ -201,7 +200,6 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
 
     spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
     env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
-    env = wp.cw_mul(env, _sea_blocking(sh, cov, v))
 
     height = wp.clamp(p[1] * sh.height_scale, 0.0, 1.0)
     toward_sun = wp.max(wp.dot(l, d), 0.0)
@@ -209,10 +207,10 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     crest = _ipow(toward_sun, sh.crest_power) * _ipow(back, sh.back_power)
     lobe = sh.k_crest * height * crest + sh.k_view * _ipow(nv, sh.view_power)
     wt, ok = brdf.refract(v, n, sh.ior)
-    mu_v = wp.float32(1.0)
+    w_up = wp.vec3(0.0, 1.0, 0.0)
     if ok:
-        mu_v = -wt[1]
-    body = _body(sh, e, l[1], mu_v) + wp.cw_mul(
+        w_up = -wt
+    body = _body(sh, e, l[1], w_up) + wp.cw_mul(
         sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
         + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
     if sh.depth > 0.0:

@@ -71,8 +71,10 @@ Per path (one per pixel sample; ``render.reference_samples`` of them per pixel):
 - **Camera under water.** The same transport from inside: the primary ray starts in the
   medium and sees the surface from below (Snell's window, total internal reflection).
 - Russian roulette after ``RR_AFTER`` events (survival = the largest throughput channel,
-  at most ``RR_MAX``); a path is cut after ``render.reference_bounces`` events (the only
-  bias besides the far plane and the march's sub-footprint tolerance). Aerial
+  at most ``RR_MAX``; unbiased); a path is cut after ``render.reference_bounces`` events
+  (default 256), the only bias besides the far plane and the march's sub-footprint
+  tolerance: measured on a flat sea's body (Chl 1, forward-peaked particles, the most
+  events), 16 events lost 15-20 % of it, 64 and 1024 differ by < 1e-5. Aerial
   perspective (``sky.fog_density``, the physical sky's haze) is not in the reference:
   compare with it off.
 

@@ -36,16 +36,19 @@ the sun, n the shading normal):
   Maritorena 2001 scattering, CDOM ``water.cdom_ratio``). Spectrally on the host: u =
   b_b / (a + b_b), rrs = L_u(0-) / E_d(0-) = 0.0949 u + 0.0794 u^2 (Gordon et al. 1988),
   the light the surface returns 1 / (1 - 1.7 rrs) (Lee et al. 2002), integrated under
-  D65 into linear sRGB (`optics.water_body_rrs_rgb`). Per pixel (1 - F) times
+  D65 into linear sRGB (`optics.water_body_rrs_spectral_rgb`): that is the body of the
+  zenith sun, `WaterMedium.body_rrs` of the RGB-equivalent medium the reference
+  integrator transports (its scattering fitted so). Per pixel (1 - F) times
   L_u / n^2 = rrs E_d(0-) / n^2, E_d(0-) = E_sun max(l.y, 0) (1 - F_sun) + E_sky (1 - F_sky),
   F_sun the flat sea's Fresnel for the sun, F_sky its hemispherical albedo, E_sky the
-  sky's irradiance on a horizontal surface (integrated once per renderer). Gordon's rrs is
-  the nadir view's; toward a refracted view of cosine mu_v each source arriving at cosine
-  mu_i (the refracted sun; the sky's irradiance-weighted 0.86) is weighted by
-  (mu_i + 1) / (mu_i + mu_v), single scattering's path-length factor: held to a Monte
-  Carlo of the same medium (tests/test_water_optics.py) within 6 % for Chl 0.05 and 11 %
-  for Chl 1 over the views that leave the water. Azimuth (phase function) dependence is
-  not modelled.
+  sky's irradiance on a horizontal surface (integrated once per renderer). Toward a
+  refracted view of cosine mu_v each source arriving at cosine mu_i (the refracted sun;
+  the sky's irradiance-weighted 0.86) is weighted by (mu_i + 1) / (mu_i + mu_v), single
+  scattering's path-length factor, and by `optics.body_gain` (the medium's phase
+  functions send back more of low light, fitted to a Monte Carlo of the medium); the sun
+  adds molecular single scattering's azimuth structure (`_body`). Held to the
+  independent Monte Carlo (tests/test_water_optics.py, 6 % on the view mean) and to the
+  reference integrator (tests/test_fast_vs_reference_body.py, 10 %).
   Artistic, on top and off by default: the Atlas 2019 terms
   [k1 H max(0, l.-v)^p1 (0.5 - 0.5 l.n)^p2 + k2 max(0, v.n)^p3] Css E_sun
   / (1 + Lambda(l)) + k3 Css (max(0, n.l) E_sun + E_sky),
@@ -109,7 +112,7 @@ from oceanwarp.ocean.sampling import (
     sample_level,
     sample_normal,
 )
-from oceanwarp.render import adaptive, blocking, brdf, camera, colour, lobes, march, scene, sky
+from oceanwarp.render import adaptive, brdf, camera, colour, lobes, march, scene, sky
 from oceanwarp.render.bounds import surface_bounds
 from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, tests)
     SKY_IRRADIANCE_SAMPLES,
@@ -177,9 +180,6 @@ class ShadeParams:
     """(var_xx, var_zz, cov_xz) of the slopes above each k of the variance grid [1]."""
     lobes: lobes.LobeTables
     """The pre-integrated reflection of the sky by the rough surface (`lobes`)."""
-    blocking: wp.array(dtype=wp.vec3)
-    """Far-sea factor of the reflected sky per view elevation: the resolved waves' own
-    visible faces and the next crests blocking their reflections (`blocking`) [1]."""
     absorption: wp.vec3
     """[1/m]"""
     attenuation: wp.vec3
@@ -191,6 +191,16 @@ class ShadeParams:
     """Cosine of the refracted sun under water [1]."""
     body_mu_sky: float
     """Irradiance-weighted mean cosine of the refracted sky under water [1]."""
+    body_sun_gain: wp.vec3
+    """`optics.body_gain` of the refracted sun: the medium's phase functions send back more
+    of low light than the zenith sun's ``body_rrs`` [1]."""
+    body_sky_gain: wp.vec3
+    """... and of the sky's light (at ``body_mu_sky``) [1]."""
+    body_sun_w: wp.vec3
+    """Propagation direction of the refracted sun under water (down) [1]."""
+    body_molecular: wp.vec3
+    """b_w / c x 3 k / (4 pi (3 + k)) per channel: the molecular single scattering's phase
+    amplitude over the extinction [1/sr] (`_body`'s azimuth term)."""
     scatter: wp.vec3
     k_crest: float
     k_view: float
@@ -264,20 +274,6 @@ def _slope_cov_above(sh: ShadeParams, k: float):
 
 
 @wp.func
-def _sea_blocking(sh: ShadeParams, cov: wp.vec3, v: wp.vec3):
-    """Factor of the reflected sky for the resolved waves that the lobe stands for: 1 + u
-    (ratio(v.y) - 1), u the share of the spectrum's slope variance left to the lobe at
-    this footprint (`blocking`; 1 far away, 0 where the shading normal holds the waves)."""
-    if sh.var_count == 0 or sh.blocking.shape[0] == 0:
-        return wp.vec3(1.0)
-    total = sh.slope_cov[0]
-    extra = sh.alpha * sh.alpha
-    u = (cov[0] + cov[1] - extra) / wp.max(total[0] + total[1], 1.0e-12)
-    u = wp.clamp(u, 0.0, 1.0)
-    return wp.vec3(1.0) + (blocking.blocking_ratio(sh.blocking, v[1]) - wp.vec3(1.0)) * (u * u)
-
-
-@wp.func
 def _filtered_surface(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32),
                       sh: ShadeParams, x0: float, z0: float, footprint: float):
     """Summed trilinear sample of every cascade at grid point (x0, z0), and the foam.
@@ -322,27 +318,42 @@ def _ipow(x: float, n: int):
 
 
 @wp.func
-def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float, mu_v: float):
+def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float, w_up: wp.vec3):
     """Upwelling radiance of the optically deep body just below the surface over n^2 (what
-    (1 - F) carries out of the water) toward a refracted view of cosine ``mu_v`` (up):
+    (1 - F) carries out of the water) toward a refracted view ``w_up`` (the light's
+    direction, up; cosine mu_v):
     rrs E_d(0-) / n^2, with E_d(0-) the sun's irradiance ``e_sun`` on the horizontal
     through the flat sea's 1 - F and the sky's through 1 - its hemispherical Fresnel
     albedo; each weighted by the path-length factor (mu_i + 1) / (mu_i + mu_v) of light
     arriving at cosine mu_i (single scattering's 1 / (mu_i + mu_v), 1 at nadir view where
-    rrs holds)."""
-    mv = wp.clamp(mu_v, 0.0, 1.0)
+    rrs holds) and by the medium's gain for light arriving at mu_i (`optics.body_gain`);
+    that is the mean over the azimuth. The sun's part adds the azimuth structure of
+    molecular single scattering, exact for a semi-infinite medium: E_0 b_w (p_w(psi) -
+    <p_w>_phi) / (c (mu_s + mu_v)), psi the scattering angle from the refracted sun to
+    w_up, <p_w>_phi its mean over the azimuth (p_w ~ 1 + k cos^2: <cos^2 psi> = mu_s^2
+    mu_v^2 + (1 - mu_s^2)(1 - mu_v^2) / 2); the particles' (Henyey-Greenstein) azimuth
+    structure is left out (it keeps Chl 1's green 11-15 % too bright toward the
+    anti-solar point, tests/test_fast_vs_reference_body.py)."""
+    mv = wp.clamp(w_up[1], 0.0, 1.0)
     f_sun = (sh.body_mu_sun + 1.0) / (sh.body_mu_sun + mv)
     f_sky = (sh.body_mu_sky + 1.0) / (sh.body_mu_sky + mv)
-    e_d = e_sun * (wp.max(sun_cos, 0.0) * (1.0 - sh.sun_fresnel) * f_sun) + sh.sky_irradiance * (
-        (1.0 - sh.fresnel_albedo) * f_sky)
-    return wp.cw_mul(sh.body_rrs, e_d)
+    e_d = wp.cw_mul(e_sun, sh.body_sun_gain) * (
+        wp.max(sun_cos, 0.0) * (1.0 - sh.sun_fresnel) * f_sun) + wp.cw_mul(
+        sh.sky_irradiance, sh.body_sky_gain) * ((1.0 - sh.fresnel_albedo) * f_sky)
+    ms = sh.body_mu_sun
+    cos_psi = wp.dot(sh.body_sun_w, w_up)
+    mean_cos2 = ms * ms * mv * mv + 0.5 * (1.0 - ms * ms) * (1.0 - mv * mv)
+    e_0 = e_sun * (wp.max(sun_cos, 0.0) * (1.0 - sh.sun_fresnel))
+    azimuth = wp.cw_mul(sh.body_molecular, e_0) * (
+        (cos_psi * cos_psi - mean_cos2) / (wp.max(ms + mv, 1.0e-3) * sh.ior * sh.ior))
+    return wp.cw_mul(sh.body_rrs, e_d) + azimuth
 
 
 @wp.func
 def _deep_color(sh: ShadeParams, sun_cos: float):
     """Radiance of the optically deep body as it leaves the water toward the zenith, per
     1 - F (`_body` at nadir view)."""
-    return _body(sh, sh.sun_irradiance, sun_cos, 1.0)
+    return _body(sh, sh.sun_irradiance, sun_cos, wp.vec3(0.0, 1.0, 0.0))
 
 
 @wp.func
@@ -421,7 +432,6 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     # what enters the water.
     spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
     env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
-    env = wp.cw_mul(env, _sea_blocking(sh, cov, v))
 
     # Body: the optically deep water's upwelling light from its IOPs, plus the artistic
     # Atlas crest scattering on top (off by default).
@@ -431,10 +441,10 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     crest = _ipow(toward_sun, sh.crest_power) * _ipow(back, sh.back_power)
     lobe = sh.k_crest * height * crest + sh.k_view * _ipow(nv, sh.view_power)
     wt, ok = brdf.refract(v, n, sh.ior)
-    mu_v = wp.float32(1.0)
+    w_up = wp.vec3(0.0, 1.0, 0.0)
     if ok:
-        mu_v = -wt[1]
-    body = _body(sh, e, l[1], mu_v) + wp.cw_mul(
+        w_up = -wt
+    body = _body(sh, e, l[1], w_up) + wp.cw_mul(
         sh.scatter, lobe * e / (1.0 + brdf.smith_lambda(nl, alpha))
         + sh.k_ambient * (wp.max(nl, 0.0) * e + sh.sky_irradiance))
     if sh.depth > 0.0:
@@ -751,8 +761,6 @@ class Renderer:
         self._variance_key = None
         self._variance = None
         self._slope_cov = None
-        self._blocking = wp.zeros(0, dtype=wp.vec3, device=self.device)
-        self._blocking_key = None
         # The sky through the rough surface, pre-integrated once per sky (`lobes`).
         self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
                                              self.device, threads=self.threads)
@@ -775,7 +783,8 @@ class Renderer:
     @functools.cached_property
     def _optics(self):
         """(flat-sea Fresnel reflectance of the sun, absorption [1/m], a + b_b [1/m], the
-        body's rrs / n^2 [1/sr]): fixed per config (`optics.water_medium`)."""
+        body's rrs / n^2 [1/sr], the refracted sun's and sky's cosines and body gains):
+        fixed per config (`optics.water_medium`)."""
         from oceanwarp.render import optics
 
         w = self.cfg.water
@@ -787,8 +796,18 @@ class Renderer:
         attenuation = absorption + np.asarray(medium.backscattering, dtype=np.float64)
         body_rrs = medium.body_rrs / float(w.ior) ** 2  # the reference's medium too
         mu_sun_w = math.sqrt(max(1.0 - (1.0 - sun_mu**2) / float(w.ior) ** 2, 0.0))
-        return (sun_fresnel, absorption, attenuation, body_rrs, mu_sun_w,
-                _refracted_sky_cosine(float(w.ior)))
+        mu_sky_w = _refracted_sky_cosine(float(w.ior))
+        # The refracted sun's propagation direction, and b_w / c x the molecular phase's
+        # amplitude 3 k / (4 pi (3 + k)) (Morel 1974) for `_body`'s azimuth term.
+        l = np.asarray(self.env.sun_dir, dtype=np.float64)
+        sun_w = np.array([-l[0] / float(w.ior), -mu_sun_w, -l[2] / float(w.ior)])
+        b = np.asarray(medium.scattering, dtype=np.float64)
+        k = float(medium.molecular_anisotropy)
+        molecular = (np.asarray(medium.molecular_fraction, dtype=np.float64) * b
+                     / np.maximum(absorption + b, 1e-30) * 3.0 * k / (4.0 * math.pi * (3.0 + k)))
+        return (sun_fresnel, absorption, attenuation, body_rrs, mu_sun_w, mu_sky_w,
+                optics.body_gain(medium, mu_sun_w), optics.body_gain(medium, mu_sky_w),
+                sun_w, molecular)
 
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
@@ -804,12 +823,15 @@ class Renderer:
         sh.ior = float(w.ior)
         sh.fresnel_albedo = _fresnel_albedo(float(w.ior))
         (sh.sun_fresnel, absorption, attenuation, body_rrs, sh.body_mu_sun,
-         sh.body_mu_sky) = self._optics
+         sh.body_mu_sky, sun_gain, sky_gain, sun_w, molecular) = self._optics
+        sh.body_sun_w = wp.vec3(*sun_w.astype(np.float32))
+        sh.body_molecular = wp.vec3(*molecular.astype(np.float32))
+        sh.body_sun_gain = wp.vec3(*np.asarray(sun_gain, dtype=np.float32))
+        sh.body_sky_gain = wp.vec3(*np.asarray(sky_gain, dtype=np.float32))
         sh.seabed_albedo = wp.vec3(*w.seabed_albedo)
         sh.alpha = float(w.roughness)
         sh.slope_cov = self._slope_cov
         sh.lobes = self.lobes
-        sh.blocking = self._blocking
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
         sh.attenuation = wp.vec3(*attenuation.astype(np.float32))
         sh.body_rrs = wp.vec3(*body_rrs.astype(np.float32))
@@ -863,7 +885,6 @@ class Renderer:
         self.objects.update(frame)
 
         cam = camera.camera_params(self.cfg.camera, self.width, self.height, t)
-        self._update_blocking(frame, cam)
         r = self.cfg.render
         march_count = min(int(r.march_cascades), c)
         origin = np.array([cam.origin[0], cam.origin[1], cam.origin[2]], dtype=np.float64)
@@ -895,26 +916,6 @@ class Renderer:
             self._sky_rows.assign(sky_rows.astype(np.int32))
             self._sky_rows_host = sky_rows
         return cam, mp, sh
-
-    def _update_blocking(self, frame: OceanFrame, cam) -> None:
-        """The far sea's reflected-sky factor (`blocking`), once per spectrum and view
-        azimuth (to 1 degree): the surface's statistics are stationary."""
-        rows = frame.unresolved_slope_covariance
-        f = np.array([cam.forward[0], 0.0, cam.forward[2]], dtype=np.float64)
-        if not rows or np.hypot(f[0], f[2]) < 1e-6:
-            return
-        key = (tuple(frame.unresolved_slope_variance), round(math.degrees(
-            math.atan2(f[2], f[0]))))
-        if key == self._blocking_key:
-            return
-        extra = 0.5 * float(self.cfg.water.roughness) ** 2
-        add = np.array([extra, extra, 0.0])
-        fine = np.asarray(rows[-1][1:], np.float64) + add
-        total = np.asarray(rows[0][1:], np.float64) + add
-        table = blocking.build_blocking_table(frame, self.lobes, float(self.cfg.water.ior),
-                                              f, fine, total, device=self.device)
-        self._blocking = wp.array(table, dtype=wp.vec3, device=self.device)
-        self._blocking_key = key
 
     def _band(self, cam, mp, sh, fields, row0: int, rows: int, row_step: int,
               sp=None) -> None:
