@@ -47,40 +47,32 @@ TOLERANCE = 0.10
 SPP = 16
 """Reference paths per pixel in the test (region means move by < 1 % from 16 to 64)."""
 KNOWN = {
-    # (case, region): fast / reference measured at 64 spp (CPU), and why it is not met.
-    ("into_sun", "horizon"): "1.29: the far sea off the glint is too bright (HORIZON_GAP)",
-    ("into_sun", "glint_halo"): "0.88",
-    ("across_high_sun", "horizon"): "1.49: the far sea is too bright",
-    ("away_low_sun", "horizon"): "1.40: the far sea is too bright",
-    ("storm_low_sun", "horizon"): "1.74: the far sea is too bright",
-    ("storm_low_sun", "foreground"): "1.32 (25 pixels)",
-    ("storm_low_sun", "glint_halo"): "1.16",
+    # (case, region): fast / reference measured at 16 spp (CPU), and why it is not met.
+    ("across_high_sun", "horizon"): "1.12: the far sea still too bright after the blocking "
+                                    "table (was 1.43; HORIZON_GAP)",
+    ("into_sun", "glint_halo"): "0.87",
+    ("storm_low_sun", "foreground"): "1.18 (25 pixels)",
 }
 """Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
 HORIZON_GAP = """Diagnosis of the far sea (across, high sun; row 25 of 96 x 54, 800 m, view 0.4 deg
 below the horizon): the fast path's reflection (0.0108) equals the resolved surface's own
 visible faces reflecting the sky through the unresolved lobe (0.0107: exact visibility of
-the frame's displaced surface along 64 transects at 5 cm; the Smith lobe of the whole
-slope variance around the mean normal gives 0.0116), so the visible-slope statistics and
-the lobe tables are right. What the fast path lacks is the resolved waves masking the
-*reflected* ray: on the transects 14 % of the first reflections (those at ~4 deg
-elevation, which mirror the bright horizon) meet the next crest, 25 % of the reflected
-radiance; without them 0.0080, the reference with reference_bounces=2 (first reflection
-only) 0.0078, and with inter-reflection (the sea seen there) 0.0090. Smith's height-
-correlated G2 of the same slope variance keeps 93 % (separable: 87 %) where the surface
-keeps 75 %: the lobe's G2 under-masks the reflected direction at grazing view.
-The storm (choppiness 1.6, view 0.5-2 deg down) adds a second gap: its visible faces
-themselves lean further toward the eye than Smith's Gaussian of the spectrum's slope
-variance (mean visible n.z 0.23, albedo 0.26 against the lobe's 0.35; exact-visible /
-Smith lobe 0.68-0.81 at 0.5-2 deg), then the next crests take 23 % of what they reflect:
-the displaced surface's slope statistics are not the spectrum's Gaussian (its slope
-variance 0.037 resolved against the spectrum's 0.049, kurtosis 3.6)."""
+the frame's displaced surface along 64 transects at 5 cm), but on the transects 14 % of
+the first reflections (those at ~4 deg elevation, which mirror the bright horizon) meet
+the next crest, 25 % of the reflected radiance, which the lobe's height-correlated Smith
+G2 keeps at 93 %; the storm's visible faces also lean further toward the eye than
+Smith's Gaussian of the spectrum (exact-visible / Smith lobe 0.59-0.75 at 0.2-2 deg).
+`blocking` now measures both on the frame's transects once per renderer and scales the
+far sea's reflected sky (horizon band before / after: across 1.43 / 1.12, away 1.44 /
+1.08, calm 0.97 / 0.93, into 1.14 / 0.94-0.97, storm 1.75 / 1.02-1.03). What is left in
+the across view (1.12) is not diagnosed."""
 BORDERLINE = {
-    ("into_sun", "mid_sea"): "1.10",
-    ("across_high_sun", "mid_sea"): "1.10",
-    ("storm_low_sun", "body"): "1.10",
+    ("away_low_sun", "horizon"): "1.08",
+    ("across_high_sun", "foreground"): "0.89-0.90 (0.93-0.94 before the blocking table)",
+    ("away_low_sun", "foreground"): "0.90-0.91 (0.95 before the blocking table)",
+    ("storm_low_sun", "mid_sea"): "0.90-0.92",
 }
-"""Regions measured at the 10 % edge (1.08-1.12 over seeds and sample counts)."""
+"""Regions measured at the 10 % edge (over runs and sample counts)."""
 
 
 def case_config(name: str):

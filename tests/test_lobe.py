@@ -259,7 +259,6 @@ def field_mean(cfg, sim, fraction=1.0):
 VIEWS = {"glint": (-90.0, -25.0), "across": (-30.0, -10.0), "away": (90.0, -4.0)}
 ZOOM_GAP = {
     "glint": "tele / wide 1.06 (per frame 1.03-1.12); #14's 5 % not met yet",
-    "away": "tele / wide 0.93 at a 4 deg grazing view; #14's 5 % not met yet",
 }
 
 

@@ -112,7 +112,7 @@ from oceanwarp.ocean.sampling import (
     sample_level,
     sample_normal,
 )
-from oceanwarp.render import adaptive, brdf, camera, colour, lobes, march, scene, sky
+from oceanwarp.render import adaptive, blocking, brdf, camera, colour, lobes, march, scene, sky
 from oceanwarp.render.bounds import surface_bounds
 from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, tests)
     SKY_IRRADIANCE_SAMPLES,
@@ -180,6 +180,9 @@ class ShadeParams:
     """(var_xx, var_zz, cov_xz) of the slopes above each k of the variance grid [1]."""
     lobes: lobes.LobeTables
     """The pre-integrated reflection of the sky by the rough surface (`lobes`)."""
+    blocking: wp.array(dtype=wp.vec3)
+    """Far-sea factor of the reflected sky per view elevation: the resolved waves' own
+    visible faces and the next crests blocking their reflections (`blocking`) [1]."""
     absorption: wp.vec3
     """[1/m]"""
     attenuation: wp.vec3
@@ -271,6 +274,20 @@ def _slope_cov_above(sh: ShadeParams, k: float):
     x = wp.clamp(x, 0.0, float(sh.var_count - 1))
     i = wp.min(int(x), sh.var_count - 2)
     return cov + wp.lerp(sh.slope_cov[i], sh.slope_cov[i + 1], x - float(i))
+
+
+@wp.func
+def _sea_blocking(sh: ShadeParams, cov: wp.vec3, v: wp.vec3):
+    """Factor of the reflected sky for the resolved waves that the lobe stands for: 1 + u
+    (ratio(v.y) - 1), u the share of the spectrum's slope variance left to the lobe at
+    this footprint (`blocking`; 1 far away, 0 where the shading normal holds the waves)."""
+    if sh.var_count == 0 or sh.blocking.shape[0] == 0:
+        return wp.vec3(1.0)
+    total = sh.slope_cov[0]
+    extra = sh.alpha * sh.alpha
+    u = (cov[0] + cov[1] - extra) / wp.max(total[0] + total[1], 1.0e-12)
+    u = wp.clamp(u, 0.0, 1.0)
+    return wp.vec3(1.0) + (blocking.blocking_ratio(sh.blocking, v[1]) - wp.vec3(1.0)) * (u * u)
 
 
 @wp.func
@@ -432,6 +449,7 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     # what enters the water.
     spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
     env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
+    env = wp.cw_mul(env, _sea_blocking(sh, cov, v))
 
     # Body: the optically deep water's upwelling light from its IOPs, plus the artistic
     # Atlas crest scattering on top (off by default).
@@ -761,6 +779,8 @@ class Renderer:
         self._variance_key = None
         self._variance = None
         self._slope_cov = None
+        self._blocking = wp.zeros(0, dtype=wp.vec3, device=self.device)
+        self._blocking_key = None
         # The sky through the rough surface, pre-integrated once per sky (`lobes`).
         self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
                                              self.device, threads=self.threads)
@@ -832,6 +852,7 @@ class Renderer:
         sh.alpha = float(w.roughness)
         sh.slope_cov = self._slope_cov
         sh.lobes = self.lobes
+        sh.blocking = self._blocking
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
         sh.attenuation = wp.vec3(*attenuation.astype(np.float32))
         sh.body_rrs = wp.vec3(*body_rrs.astype(np.float32))
@@ -885,6 +906,7 @@ class Renderer:
         self.objects.update(frame)
 
         cam = camera.camera_params(self.cfg.camera, self.width, self.height, t)
+        self._update_blocking(frame, cam)
         r = self.cfg.render
         march_count = min(int(r.march_cascades), c)
         origin = np.array([cam.origin[0], cam.origin[1], cam.origin[2]], dtype=np.float64)
@@ -916,6 +938,26 @@ class Renderer:
             self._sky_rows.assign(sky_rows.astype(np.int32))
             self._sky_rows_host = sky_rows
         return cam, mp, sh
+
+    def _update_blocking(self, frame: OceanFrame, cam) -> None:
+        """The far sea's reflected-sky factor (`blocking`), once per spectrum and view
+        azimuth (to 1 degree): the surface's statistics are stationary."""
+        rows = frame.unresolved_slope_covariance
+        f = np.array([cam.forward[0], 0.0, cam.forward[2]], dtype=np.float64)
+        if not rows or np.hypot(f[0], f[2]) < 1e-6:
+            return
+        key = (tuple(frame.unresolved_slope_variance), round(math.degrees(
+            math.atan2(f[2], f[0]))))
+        if key == self._blocking_key:
+            return
+        extra = 0.5 * float(self.cfg.water.roughness) ** 2
+        add = np.array([extra, extra, 0.0])
+        fine = np.asarray(rows[-1][1:], np.float64) + add
+        total = np.asarray(rows[0][1:], np.float64) + add
+        table = blocking.build_blocking_table(frame, self.lobes, float(self.cfg.water.ior),
+                                              f, fine, total, device=self.device)
+        self._blocking = wp.array(table, dtype=wp.vec3, device=self.device)
+        self._blocking_key = key
 
     def _band(self, cam, mp, sh, fields, row0: int, rows: int, row_step: int,
               sp=None) -> None:
