@@ -548,7 +548,7 @@ class Render(Strict):
                              "get all render.samples samples; false samples every pixel "
                              "alike.")
     adaptive_threshold: StrictFloat = F(
-        0.005, "Largest difference between a pixel's tonemapped luminance sqrt(y / (1 + y)) "
+        0.008, "Largest difference between a pixel's tonemapped luminance sqrt(y / (1 + y)) "
         "(y the exposed luminance) and the mean of its 8 neighbours' that adaptive sampling "
         "leaves at one sample [1]; 0 refines every pixel.", ge=0.0, le=1.0)
     filter: Filter = F(Filter.box, "Pixel reconstruction filter.")

@@ -1,8 +1,9 @@
 """Adaptive sampling (`render.adaptive`, oceanwarp/render/adaptive.py): the adaptive frame
-is the uniform frame where it refines and the 1-spp (centre) frame elsewhere, bit for bit;
-it does not depend on the thread count; it is at least as close to a 64-spp frame as
-uniform sampling at the same ``render.samples``; the samples pass says where it refined;
-bad settings are one-line config errors."""
+is the 1-spp (centre) frame bit for bit where it does not refine, and the centre plus the
+uniform frame's samples where it does; the march of a list of lane groups gives the rows'
+hits bit for bit; the frame does not depend on the thread count; it is at least as close
+to a 64-spp frame as uniform sampling at the same ``render.samples``; the samples pass
+says where it refined; bad settings are one-line config errors."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import warp as wp
 
 from oceanwarp.util.warp_runtime import init
 
@@ -19,7 +21,7 @@ init()
 
 from oceanwarp.config import ConfigError, load  # noqa: E402
 from oceanwarp.ocean import sampling  # noqa: E402
-from oceanwarp.render import march  # noqa: E402
+from oceanwarp.render import camera, march, scene  # noqa: E402
 from oceanwarp.render.passes import PassRenderer  # noqa: E402
 from oceanwarp.render.renderer import Renderer  # noqa: E402
 from oceanwarp.schema import Camera, Config, Render, Scene, SceneObject  # noqa: E402
@@ -50,31 +52,75 @@ def render(cfg: Config, frame, threads=2, kind=Renderer):
     return r, r.render(frame, 0.0)
 
 
-def test_adaptive_is_the_uniform_frame_where_refined_and_the_centre_frame_elsewhere():
+def weight_sums(cfg: Config) -> np.ndarray:
+    """Per pixel: the sum of the filter weights of its ``render.samples`` samples."""
+    return sum(camera.ray_directions(cfg.camera, cfg.render, sample=s)[1]
+               for s in range(cfg.render.samples))
+
+
+def test_adaptive_is_the_centre_frame_or_the_centre_and_the_uniform_samples():
     cfg, frame = config(samples=4, filter="gaussian", filter_width=0.6), sea()
     ra, adaptive = render(cfg, frame)
     _, uniform = render(with_render(cfg, adaptive=False), frame)
     _, centre = render(with_render(cfg, samples=1), frame)
     counts = ra.sample_counts()
     refined = counts > 1
-    assert set(np.unique(counts)) == {1.0, 4.0}
+    assert set(np.unique(counts)) == {1.0, 5.0}
     assert 0.02 < refined.mean() < 0.9, refined.mean()
-    # The list march and shading give a refined pixel the uniform render's bits, and a
-    # pixel left alone keeps its centre sample (the 1-spp render) exactly.
-    np.testing.assert_array_equal(adaptive[refined], uniform[refined])
+    # A pixel left alone keeps its centre sample (the 1-spp render) exactly; a refined
+    # one is the filter-weighted mean of its centre (weight 1) and the uniform render's
+    # samples (float rounding of the sums' order apart).
     np.testing.assert_array_equal(adaptive[~refined], centre[~refined])
+    wsum = weight_sums(cfg)[..., None]
+    expected = (centre + uniform * wsum) / (1.0 + wsum)
+    np.testing.assert_allclose(adaptive[refined], expected[refined], rtol=2e-6, atol=1e-9)
+    assert np.abs(adaptive[refined] - uniform[refined]).max() > 1e-4  # the centre counts
     # Lane groups: refined pixels come in whole groups of the march's lanes.
     lanes = ra.lanes
     g = refined[:, : (cfg.render.width // lanes) * lanes].reshape(cfg.render.height, -1, lanes)
     assert np.all(g.all(axis=-1) == g.any(axis=-1))
 
 
-def test_threshold_zero_refines_everything_and_is_then_the_uniform_path_bit_for_bit():
+@pytest.mark.parametrize("objects", [(), (BALL,)])
+def test_the_march_of_a_list_of_groups_gives_the_rows_hits_bit_for_bit(objects):
+    """`march.launch_march` over a list of lane groups (adaptive sampling's refinement,
+    beams included) against the same rows marched whole: every listed group's hits,
+    object hits and step counts are the rows', the others untouched."""
+    cfg, frame = config(w=70, h=40, samples=4, objects=objects), sea()
+    r = Renderer(cfg, threads=1)
+    r.render(frame, 0.0)  # compiles and prepares the frame's tables
+    cam, mp, _sh = r._prepare(frame, 0.0)
+    objs = scene.SceneObjects(list(objects))
+    objs.update(frame)
+    lanes, h, w = r.lanes, cfg.render.height, cfg.render.width
+    groups = (w + lanes - 1) // lanes
+    entries = np.arange(0, h * groups, 3, dtype=np.int32)  # every third group
+    out = {}
+    for mode in ("rows", "list"):
+        hits = wp.zeros((h, w), dtype=wp.vec4)
+        object_hits = wp.zeros((h, w), dtype=wp.vec2)
+        steps = wp.zeros((h, w), dtype=wp.int32)
+        kw = {"group_list": wp.array(entries, dtype=wp.int32)} if mode == "list" else {}
+        march.launch_march(cam, r.sample_params, mp, frame.fields, objs.array, objs.count,
+                           hits, object_hits, steps, 0, h, 2, device="cpu", lanes=lanes,
+                           **kw)
+        out[mode] = (hits.numpy(), object_hits.numpy(), steps.numpy())
+    listed = np.zeros((h, groups), bool)
+    listed.reshape(-1)[entries] = True
+    listed = np.repeat(listed, lanes, axis=1)[:, :w]
+    assert (out["rows"][0][listed][..., 3] == march.HIT_SURFACE).any()
+    for a, b in zip(out["rows"], out["list"], strict=True):
+        np.testing.assert_array_equal(a[listed], b[listed])
+        assert not np.any(b[~listed])
+
+
+def test_threshold_zero_refines_everything_and_one_sample_is_the_uniform_path():
     cfg, frame = config(samples=3), sea()
     ra, adaptive = render(with_render(cfg, adaptive_threshold=0.0), frame)
     _, uniform = render(with_render(cfg, adaptive=False), frame)
-    assert np.all(ra.sample_counts() == 3.0)
-    np.testing.assert_array_equal(adaptive, uniform)
+    _, centre = render(with_render(cfg, samples=1), frame)
+    assert np.all(ra.sample_counts() == 4.0)
+    np.testing.assert_allclose(adaptive, (centre + 3.0 * uniform) / 4.0, rtol=2e-6, atol=1e-9)
     # One sample per pixel: adaptive sampling has nothing to do.
     one = with_render(cfg, samples=1)
     r1, a1 = render(one, frame)
@@ -102,7 +148,7 @@ def test_samples_pass_refines_silhouettes_and_glints_and_leaves_the_open_sky_alo
     layers = r.passes()
     counts = layers["samples"][..., 0]
     np.testing.assert_array_equal(counts, r.sample_counts())
-    assert counts.min() >= 1.0 and counts.max() <= 4.0
+    assert set(np.unique(counts)) <= {1.0, 5.0}
     # The ball's silhouette: pixels whose 8 neighbours see another object.
     oid = layers["object_id"][..., 0]
     pad = np.pad(oid, 1, mode="edge")
@@ -111,7 +157,7 @@ def test_samples_pass_refines_silhouettes_and_glints_and_leaves_the_open_sky_alo
         for dx in (-1, 0, 1):
             edge |= pad[1 + dy:1 + dy + oid.shape[0], 1 + dx:1 + dx + oid.shape[1]] != oid
     assert edge.sum() > 10
-    assert np.all(counts[edge] == 4.0)
+    assert np.all(counts[edge] == 5.0)
     # Open sky: rows wholly above the horizon, away from the ball and the sun, vary
     # smoothly and keep their one sample.
     status = r.hits()[..., 3]
@@ -122,13 +168,13 @@ def test_samples_pass_refines_silhouettes_and_glints_and_leaves_the_open_sky_alo
     lum = img @ np.array([0.2126, 0.7152, 0.0722])
     water = (status == march.HIT_SURFACE) & (oid == 0)
     j, i = np.unravel_index(np.argmax(np.where(water, lum, 0.0)), lum.shape)
-    assert counts[j, i] == 4.0
+    assert counts[j, i] == 5.0
 
 
 def test_adaptive_quality_against_64_spp_is_no_worse_than_uniform():
     """configs/default.yaml at 320x180, 4 spp: the adaptive frame's mean absolute error
     (display values) and mean FLIP against a 64-spp uniform frame are at most 3 % above
-    the uniform 4-spp frame's (measured: MAE 9 % and FLIP 0.2 % below it, 38 % of the
+    the uniform 4-spp frame's (measured: MAE 22 % and FLIP 2 % below it, 29 % of the
     pixels refined)."""
     from oceanwarp.ocean.simulate import make_ocean
     from oceanwarp.regress.compare import flip

@@ -1,11 +1,15 @@
-"""Adaptive sampling: which lane groups of a frame get ``render.samples`` samples.
+"""Adaptive sampling: which lane groups of a frame get ``render.samples`` more samples.
 
 With ``render.adaptive`` (and ``render.samples`` > 1) the renderer first shades every
 pixel once at its centre -- the 1-spp image, whose horizon is already integrated by
 coverage over the whole pixel (`camera.horizon_split`) -- and then only the pixels where
-that image is not smooth get the full sample pattern of ``render.samples`` samples, which
-replaces the centre. The decision, from the centre image only (so it depends on neither
-the thread split nor the device):
+that image is not smooth get the full sample pattern of ``render.samples`` samples on top
+of their centre sample (weight 1, the filter's value at the centre). Keeping the centre
+costs nothing and measured better than dropping it: at 1080p the flags' threshold for
+FLIP parity with uniform 4 spp refines 29 % of the pixels instead of 39 %, with a 15 %
+lower MAE; the uniform pattern's 4 samples alone, or the centre with 3 of them, are
+worse estimates than the centre with 4. The decision, from the centre image only (so it
+depends on neither the thread split nor the device):
 
 1. `tonemapped_luminance`: each pixel's luminance in a display-like space,
    v = sqrt(y / (1 + y)), y = 2^EV Y with EV the display exposure and Y the Rec. 709
@@ -24,16 +28,17 @@ the thread split nor the device):
    holds a flagged pixel: the lanes march in lock-step, so its other pixels cost little
    more. (A 1-pixel dilation of the flags measured no better for its cost: at 1080p
    0.353 of the pixels refined for FLIP 0.00593 against 0.280 for 0.00613 without it,
-   where the Laplacian gets 0.00562 at 0.394.)
+   where the Laplacian gets 0.00562 at 0.394, before the centre was kept.)
 
 The refined groups are marched and shaded as a list (`march.launch_march`'s
 ``group_list``, `renderer.shade_kernel`'s list mode), each group with the same arithmetic
-as in a uniform render, so a refined pixel is bit for bit the uniform render's pixel and
-an unrefined one the 1-spp render's (tests/test_adaptive.py).
+as in a uniform render (its hits are the rows' bit for bit), so a refined pixel is its
+centre and the uniform render's samples and an unrefined one the 1-spp render's pixel
+exactly (tests/test_adaptive.py).
 
 Measured (README, Rendering; bench/bench_adaptive.py): on configs/default.yaml at 4 spp
 the adaptive frame's mean absolute error and FLIP against a 64-spp frame are no worse
-than uniform 4 spp's with about 38 % of the pixels refined; those are the sea's, whose
+than uniform 4 spp's with about 30 % of the pixels refined; those are the sea's, whose
 waves vary at the pixel scale.
 """
 
@@ -69,10 +74,10 @@ def neighbour_laplacian_kernel(tone: wp.array2d(dtype=float),
                                object_hits: wp.array2d(dtype=wp.vec2), object_count: int,
                                threshold: float, row0: int, row_step: int,
                                flags: wp.array2d(dtype=wp.int32)):
-    """1 where a pixel's tone differs from the mean of its 8 neighbours (past the image's
-    border the opposite neighbour mirrored through the pixel) by more than ``threshold`` -- the discrete Laplacian, the error of a centre
-    sample of a smooth image -- or a neighbour sees another object, else 0 (rows
-    row0 + i row_step)."""
+    """1 where a pixel's tone differs from the mean of its 8 neighbours by more than
+    ``threshold`` -- the discrete Laplacian, the error of a centre sample of a smooth
+    image; past the image's border the opposite neighbour is mirrored through the pixel --
+    or where a neighbour sees another object, else 0 (rows row0 + i row_step)."""
     i, col = wp.tid()
     row = row0 + i * row_step
     h = tone.shape[0]
@@ -171,7 +176,8 @@ def split_groups(entries: np.ndarray, parts: int, block: int) -> list[np.ndarray
 
 
 def sample_counts(groups: np.ndarray, lanes: int, width: int, samples: int) -> np.ndarray:
-    """Samples per pixel (H x W float32): ``samples`` in refined groups, 1 elsewhere."""
+    """Samples per pixel (H x W float32): ``samples`` in refined groups (the renderer passes
+    its centre and the pattern, ``render.samples`` + 1), 1 elsewhere."""
     g = np.asarray(groups, dtype=bool)
     px = np.repeat(g, lanes, axis=1)[:, :width]
     return np.where(px, float(samples), 1.0).astype(np.float32)

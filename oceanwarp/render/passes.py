@@ -43,8 +43,9 @@ the pixel centre, which is the centre itself at ``render.samples: 1``):
 - ``foam_coverage`` ``foam_coverage.X``: foam coverage in [0, 1] of the water hit.
 - ``object_id`` ``object_id.X``: 0 for the sea and the sky, i + 1 for the i-th object
   of ``scene.objects``.
-- ``samples`` ``samples.X``: the samples that make the pixel [1]: ``render.samples``, or
-  with adaptive sampling (`adaptive`) 1 for a pixel shaded at its centre only.
+- ``samples`` ``samples.X``: the samples that make the pixel [1]: ``render.samples``; with
+  adaptive sampling (`adaptive`) 1 for a pixel shaded at its centre only and
+  ``render.samples`` + 1 for a refined one (its centre and the full pattern).
 """
 
 from __future__ import annotations
@@ -430,7 +431,7 @@ def pass_kernel(
 
     # Light passes: the beauty's accumulation, per term.
     first = wp.int32(0)
-    if sample == 0:
+    if sample == 0 and lanes == 0:  # (refined groups add to their centre sample)
         first = 1
     wk = w
     if sp.samples == 1:
@@ -447,6 +448,8 @@ def pass_kernel(
         wsum = w
         if sample > 0:
             wsum = wsum + weights[row, col]
+        elif lanes > 0:
+            wsum = wsum + 1.0  # the centre sample's weight
         weights[row, col] = wsum
         if sample == sp.samples - 1:
             inv = 1.0 / wp.max(wsum, 1.0e-30)
@@ -460,7 +463,7 @@ def pass_kernel(
         dx = px - (float(col) + 0.5)
         dy = py - (float(row) + 0.5)
         dist2 = dx * dx + dy * dy
-        if sample == 0 or dist2 < nearest[row, col]:
+        if (sample == 0 and lanes == 0) or dist2 < nearest[row, col]:
             nearest[row, col] = dist2
             p = wp.vec3(0.0)
             z = wp.float32(NO_HIT_DEPTH)

@@ -578,7 +578,8 @@ def shade_kernel(
 
     ``accum[row, col]`` holds (sum w L, sum w); the last sample writes the weighted mean
     into ``out``. With ``lanes`` > 0 the launch is (entries, lanes) over the groups of
-    ``group_list`` (row * groups + group, `march.launch_march`'s list) instead of rows.
+    ``group_list`` (row * groups + group, `march.launch_march`'s list) instead of rows,
+    adaptive sampling's refinement: the sum starts from the centre sample in ``out``.
     """
     i, col = wp.tid()
     row = row0 + i * row_step
@@ -651,6 +652,11 @@ def shade_kernel(
         acc = wp.vec4(color[0] * w, color[1] * w, color[2] * w, w)
         if sample > 0:
             acc = acc + accum[row, col]
+        elif lanes > 0:
+            # Adaptive refinement: the pixel's centre sample (weight 1, in ``out``) is
+            # one of its samples.
+            centre = out[row, col]
+            acc = acc + wp.vec4(centre[0], centre[1], centre[2], 1.0)
         accum[row, col] = acc
         if sample == sp.samples - 1:
             inv = 1.0 / wp.max(acc[3], 1.0e-30)
@@ -1085,13 +1091,14 @@ class Renderer:
         return self._out
 
     def sample_counts(self) -> np.ndarray:
-        """Samples per pixel of the last frame (H x W float32): ``render.samples`` where
-        adaptive sampling refined the pixel (and everywhere without it), else 1."""
+        """Samples per pixel of the last frame (H x W float32): without adaptive sampling
+        ``render.samples``; with it 1 (the centre), or the centre and ``render.samples``
+        more where it refined the pixel."""
         if not self.adaptive:
             return np.full((self.height, self.width), float(self.sample_params.samples),
                            dtype=np.float32)
         return adaptive.sample_counts(self._refined_host, self.lanes, self.width,
-                                      self.sample_params.samples)
+                                      self.sample_params.samples + 1)
 
     def refined_fraction(self) -> float:
         """Fraction of the last frame's pixels that adaptive sampling refined (1 without
