@@ -99,13 +99,13 @@ BUDGET = {("flat", 0.05): 4096, ("flat", 1.0): 16384, ("wavy", 0.05): 2048}
 def _check(name, chl, spp, seeds, mc_error):
     view, frame = (FLAT, _frame([], 2.0e-3)) if name == "flat" else (WAVY, _frame(SWELL, 0.01))
     fast, body, se = _bodies(chl, view, frame, spp, seeds)
-    ratio = fast / body
+    ratio = fast[1:] / body[1:]  # G, B (red carries no signal)
     # No red in either: the clear and Chl 1 bodies are outside the sRGB gamut there.
     assert fast[0] == 0.0 and abs(body[0]) <= 1e-3 * body[2], (fast, body)
     # The Monte Carlo's own error of G and B at this budget (stated per budget below).
-    assert np.all(se[1:] < mc_error * body[1:]), se / body
+    assert np.all(se[1:] < mc_error * body[1:]), se[1:] / body[1:]
     tol = np.array([0.16 if chl >= 1.0 else 0.10, 0.10])  # G, B (module docstring)
-    assert np.all(np.abs(ratio[1:] - 1.0) < tol), (ratio, se / body)
+    assert np.all(np.abs(ratio - 1.0) < tol), (ratio, se[1:] / body[1:])
 
 
 @pytest.mark.parametrize("name, chl", list(BUDGET))
