@@ -947,7 +947,8 @@ class Renderer:
 
     def _update_blocking(self, frame: OceanFrame, cam) -> None:
         """The far sea's reflected-sky factor (`blocking`), once per spectrum and view
-        azimuth (to 1 degree): the surface's statistics are stationary."""
+        azimuth (to 1 degree), measured on the config's ocean at t = 0 (the surface's
+        statistics are stationary, and a frame must not depend on the renderer's history)."""
         rows = frame.unresolved_slope_covariance
         f = np.array([cam.forward[0], 0.0, cam.forward[2]], dtype=np.float64)
         if not rows or np.hypot(f[0], f[2]) < 1e-6:
@@ -960,8 +961,17 @@ class Renderer:
         add = np.array([extra, extra, 0.0])
         fine = np.asarray(rows[-1][1:], np.float64) + add
         total = np.asarray(rows[0][1:], np.float64) + add
-        table = blocking.build_blocking_table(frame, self.lobes, float(self.cfg.water.ior),
-                                              f, fine, total, device=self.device)
+        # Measured on the config's own ocean at t = 0, not on the frame at hand: the
+        # table must not depend on which frame a renderer (a farm task, a worker
+        # process, --resume) happens to render first; the statistics are stationary.
+        from oceanwarp.ocean.source import Ocean
+
+        canonical = Ocean(self.cfg, device=str(self.device), threads=self.threads).frame(
+            0.0, history=False)
+        table = blocking.build_blocking_table(canonical, self.lobes,
+                                              float(self.cfg.water.ior), f, fine, total,
+                                              device=self.device)
+        del canonical
         self._blocking = wp.array(table, dtype=wp.vec3, device=self.device)
         self._blocking_key = key
 
