@@ -38,7 +38,7 @@ def test_huge_render_is_refused_before_it_starts(tmp_path, eight_gb, capsys):
     assert code == 2
     cfg = config.load("configs/default.yaml", ["render.width=16384", "render.height=16384"])
     need = resources.gb(resources.render_estimate(cfg, scheduler.Plan(workers=1)).bytes)
-    assert need.endswith("GB") and float(need.split()[0]) > 30.0
+    assert need.endswith("GB") and float(need.split()[0]) > 20.0  # 268 M pixels
     assert "16384x16384" in line and f"needs about {need}" in line
     assert "8.0 GB is available" in line
     assert not out.exists()

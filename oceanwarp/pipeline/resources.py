@@ -36,10 +36,14 @@ PROCESS_BYTES = 1_000_000_000
 """One oceanwarp process with Warp, OpenImageIO and pxr loaded [B]: 0.23-0.48 GB measured
 with compiled kernels in the cache, up to about 0.95 GB while Warp compiles them (a first
 run on a machine, or a new build of OCEANWARP_CPU_FLAGS)."""
-PIXEL_BYTES = 120
-"""A render's memory per pixel of the image [B]: the slope of peak RSS over image size,
-measured 76 at 1 sample per pixel (configs/default.yaml, 640x360 to 2560x1440) and 113
-at 4 samples with a scene object (configs/buoy.yaml)."""
+PIXEL_BYTES = 80
+"""A render's memory per pixel of the image at 1 sample per pixel [B]: the slope of peak
+RSS over image size, measured 59 (configs/default.yaml, 320x180 to 1280x720, this
+release: the frame is written by the writer thread from the image itself)."""
+SAMPLES_PIXEL_BYTES = 45
+"""... and what more than one sample per pixel adds [B]: the accumulation buffer (16) and
+adaptive sampling's centre image and lists (8.5), with the margin of the previous
+release's 113 - 76 measured at 4 samples with a scene object (configs/buoy.yaml)."""
 TEXEL_BYTES = 270
 """The ocean's memory per FFT texel and cascade [B] (measured 244-265, bake included)."""
 VERTEX_BYTES = 150
@@ -117,12 +121,13 @@ def ocean_bytes(cfg) -> int:
 def pixel_bytes(cfg) -> int:
     """Memory per pixel of one frame of `cfg`: the beauty's measured figure, plus the
     render passes' buffers on the device and their host copies (about as much again)."""
+    base = PIXEL_BYTES + (SAMPLES_PIXEL_BYTES if int(cfg.render.samples) > 1 else 0)
     passes = list(getattr(cfg.render, "passes", ()) or ())
     if not passes:
-        return PIXEL_BYTES
+        return base
     from oceanwarp.render.passes import bytes_per_pixel
 
-    return PIXEL_BYTES + 2 * bytes_per_pixel(passes, int(cfg.render.samples))
+    return base + 2 * bytes_per_pixel(passes, int(cfg.render.samples))
 
 
 def frame_bytes(cfg) -> int:
