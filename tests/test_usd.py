@@ -358,7 +358,7 @@ def test_stage_and_mesh_metadata_the_validators_miss(exported, small_cfg):
         assert shader.GetIdAttr().Get() == "UsdPreviewSurface"
         inputs = {i.GetBaseName(): i.Get() for i in shader.GetInputs()}
         assert inputs["ior"] == pytest.approx(cfg.water.ior)
-        assert inputs["roughness"] == pytest.approx(cfg.water.roughness)
+        assert inputs["roughness"] == pytest.approx(math.sqrt(cfg.water.roughness))
         assert inputs["metallic"] == 0.0 and 0.0 < inputs["opacity"] <= 1.0
         assert 0.0 < max(inputs["diffuseColor"]) < 0.5  # dark sea green-blue
 

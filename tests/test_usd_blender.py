@@ -16,6 +16,7 @@ by +90 deg about X, so world = (x, -z, y); a Z-up stage is imported unrotated.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 from pathlib import Path
@@ -119,7 +120,7 @@ def test_blender_imports_the_animated_mesh(blender, exports, name, tmp_path):
     assert "MESH_SEQUENCE_CACHE" in mesh["modifiers"]
     (water,) = [m for m in report["materials"] if m["name"] == "Water"]
     assert water["principled"]["ior"] == pytest.approx(1.34, abs=1e-6)
-    assert water["principled"]["roughness"] == pytest.approx(0.12, abs=1e-6)
+    assert water["principled"]["roughness"] == pytest.approx(math.sqrt(0.12), abs=1e-6)
     assert water["principled"]["metallic"] == 0.0
 
     for f in FRAMES:

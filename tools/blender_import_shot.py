@@ -156,7 +156,9 @@ def _setup_water(scene, props: dict):
     bsdf.distribution = WATER_DISTRIBUTION
     bsdf.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
     bsdf.inputs["IOR"].default_value = float(props.get("water_ior", 1.333))
-    bsdf.inputs["Roughness"].default_value = float(props.get("water_roughness", 0.08))
+    # water.roughness is a Beckmann alpha; Blender's roughness input is perceptual.
+    bsdf.inputs["Roughness"].default_value = math.sqrt(float(props.get("water_roughness",
+                                                                       0.05)))
     has_roughness = "roughness" in ocean.data.attributes
     if has_roughness:
         attr = nodes.new("ShaderNodeAttribute")

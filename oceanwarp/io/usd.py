@@ -39,6 +39,7 @@ no live export holds (`remove_stale_temporaries`: what a killed export left).
 from __future__ import annotations
 
 import errno
+import math
 import fcntl
 import os
 import re
@@ -294,7 +295,10 @@ def _define_scene(stage: Usd.Stage, cfg, topology: MeshTopology,
     shader = UsdShade.Shader.Define(stage, SHADER_PATH)
     shader.CreateIdAttr("UsdPreviewSurface")
     shader.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(color)
-    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(float(water.roughness))
+    # UsdPreviewSurface's roughness is perceptual (alpha = r^2); water.roughness is the
+    # Beckmann alpha of the slopes finer than the spectrum.
+    perceptual = math.sqrt(float(water.roughness))
+    shader.CreateInput("roughness", Sdf.ValueTypeNames.Float).Set(perceptual)
     shader.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
     shader.CreateInput("ior", Sdf.ValueTypeNames.Float).Set(float(water.ior))
     shader.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(OPACITY)
@@ -302,7 +306,7 @@ def _define_scene(stage: Usd.Stage, cfg, topology: MeshTopology,
         reader = UsdShade.Shader.Define(stage, f"{MATERIAL_PATH}/RoughnessReader")
         reader.CreateIdAttr("UsdPrimvarReader_float")
         reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("roughness")
-        reader.CreateInput("fallback", Sdf.ValueTypeNames.Float).Set(float(water.roughness))
+        reader.CreateInput("fallback", Sdf.ValueTypeNames.Float).Set(perceptual)
         shader.GetInput("roughness").ConnectToSource(
             reader.CreateOutput("result", Sdf.ValueTypeNames.Float))
     material.CreateSurfaceOutput().ConnectToSource(

@@ -13,7 +13,8 @@ displacement (`displacement_margin`), the same topology in every frame and each 
 grid under that frame's camera. Per vertex it also carries
 
 - ``roughness``: the perceptual roughness r = alpha^(1/2) of the water there, with
-  alpha^2 = water.roughness^4 + sigma^2, sigma^2 the total slope variance <sx^2 + sz^2>
+  alpha^2 = water.roughness^2 + sigma^2 (water.roughness is a Beckmann alpha, as the
+  renderer reads it), sigma^2 the total slope variance <sx^2 + sz^2>
   of the waves the mesh cannot hold (above the wavenumber pi / spacing, or the FFT's
   own Nyquist where that is lower; `frame.unresolved_slope_variance`): the renderer's
   widening of its lobe by the unresolved slopes (`brdf.roughness_with_slope_variance`,
@@ -238,7 +239,7 @@ def vertex_roughness(cfg, frame, spacing: np.ndarray) -> np.ndarray:
     k_fft = math.pi * frame.resolution / float(frame.patch_sizes[-1])
     k_cut = np.minimum(math.pi / np.maximum(spacing, 1e-9), k_fft)
     sigma2 = unresolved_slope_variance_at(frame.unresolved_slope_variance, k_cut)
-    alpha0 = float(cfg.water.roughness) ** 2
+    alpha0 = float(cfg.water.roughness)  # a Beckmann alpha, as the renderer reads it
     alpha = np.sqrt(alpha0 * alpha0 + np.maximum(sigma2, 0.0))
     return np.sqrt(alpha).astype(np.float32)
 
