@@ -18,14 +18,13 @@ memory access follows the image). Timed, each the median of repeats after a warm
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import timing
 from timing import timed
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -88,14 +87,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--json", type=Path)
-    args = ap.parse_args(argv)
-    result = run(quick=args.quick)
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=2, default=float))
-    return 0
+    return timing.standalone(run, __doc__, 'fewer sizes and repeats', argv)
 
 
 if __name__ == "__main__":

@@ -16,14 +16,13 @@ output allocation. Each method's result is checked against numpy first.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import timing
 
 ROOT = Path(__file__).resolve().parent.parent
 SIZES = [256, 512, 1024, 2048]
@@ -165,16 +164,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="7 rounds per size")
-    ap.add_argument("--json", type=Path, help="write the numbers here")
-    args = ap.parse_args(argv)
-    result = run(quick=args.quick)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
-        print(f"wrote {args.json}")
-    return 0
+    return timing.standalone(run, __doc__, '7 rounds per size', argv)
 
 
 if __name__ == "__main__":

@@ -17,14 +17,13 @@ the ratio oceanwarp / Blender; skipped with a line saying how to get it without 
 `run(quick=False) -> dict` is what bench/run.py calls.
 """
 
-import argparse
-import json
 import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import timing
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import peers  # noqa: E402  (bench/peers.py, beside this file)
@@ -109,18 +108,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer runs")
-    ap.add_argument("--json", type=Path, help="write the results here")
-    args = ap.parse_args(argv)
-    results = run(quick=args.quick)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(results, indent=2))
-        tmp.replace(args.json)
-        print(f"wrote {args.json}")
-    return 0
+    return timing.standalone(run, __doc__, 'fewer runs', argv)
 
 
 if __name__ == "__main__":

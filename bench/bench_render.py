@@ -16,13 +16,12 @@ ratios to same-run peers less. --quick: 640x360 only, Cycles once per row.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 import peers as peers_mod
+import timing
 from timing import timed
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -107,16 +106,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="640x360 only, 3 repeats")
-    ap.add_argument("--json", type=Path, help="write the results here")
-    args = ap.parse_args(argv)
-    results = run(quick=args.quick)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2))
-        print(f"wrote {args.json}")
-    return 0
+    return timing.standalone(run, __doc__, '640x360 only, 3 repeats', argv)
 
 
 if __name__ == "__main__":

@@ -22,8 +22,6 @@ or more for the 48 frames at 1280x720 on 2 cores (2.57 before this work).
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import resource
 import statistics
@@ -32,6 +30,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import timing
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_FPS = 4.0
@@ -90,17 +90,8 @@ def run(quick: bool = False, rounds: int | None = None) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="8 frames at 640x360, 1 round")
-    ap.add_argument("--rounds", type=int, help="round-robin rounds (default 2, quick 1)")
-    ap.add_argument("--json", type=Path, help="write the results here")
-    args = ap.parse_args(argv)
-    results = run(quick=args.quick, rounds=args.rounds)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2))
-        print(f"wrote {args.json}")
-    return 0
+    rounds = ("--rounds", {"type": int, "help": "round-robin rounds (default 2, quick 1)"})
+    return timing.standalone(run, __doc__, "8 frames at 640x360, 1 round", argv, [rounds])
 
 
 if __name__ == "__main__":

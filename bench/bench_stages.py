@@ -33,8 +33,6 @@ could make. `run(quick) -> dict` is what bench/run.py calls.
 
 from __future__ import annotations
 
-import argparse
-import json
 import statistics
 import sys
 import tempfile
@@ -45,6 +43,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import timing
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -280,16 +279,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="640x360, 3 frames")
-    ap.add_argument("--json", type=Path, help="write the results here")
-    args = ap.parse_args(argv)
-    results = run(quick=args.quick)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2))
-        print(f"wrote {args.json}")
-    return 0
+    return timing.standalone(run, __doc__, '640x360, 3 frames', argv)
 
 
 if __name__ == "__main__":

@@ -22,8 +22,6 @@ memory runs at 30 / 120 frames; full: 24 frames, memory at 60 / 240 frames.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import subprocess
 import sys
@@ -32,6 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import timing
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "default.yaml"
@@ -145,15 +144,7 @@ def run(quick: bool = False) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--json", type=Path)
-    args = ap.parse_args(argv)
-    sys.path.insert(0, str(ROOT))
-    res = run(quick=args.quick)
-    if args.json:
-        args.json.write_text(json.dumps(res, indent=2))
-    return 0
+    return timing.standalone(run, __doc__, 'fewer sizes and repeats', argv)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SUITES = ["fft", "ocean", "render", "adaptive", "stages", "display", "sequence", "scaling", "usd", "regress"]
+SUITES = ["fft", "ocean", "render", "adaptive", "stages", "display", "sequence", "scaling",
+          "usd", "regress"]
 
 
 def machine() -> dict:
