@@ -271,6 +271,15 @@ PREETHAM_TURBIDITY = 2.5
 """The Preetham model's turbidity when sky.turbidity is null [1]."""
 
 
+_PREETHAM_ONLY = {
+    "turbidity": "the physical sky's aerosol load is sky.aerosol (visibility [km]; about "
+                 "turbidity 2.5 -> 30, 4 -> 15.4, 6 -> 9.4, 8 -> 6.8)",
+    "fog_density": "the physical sky's haze is set by sky.aerosol (visibility [km]), and "
+                   "sky.aerial_perspective: false turns it off",
+}
+"""The Preetham model's keys, and what does their job under the physical sky."""
+
+
 class Sky(Strict):
     model: SkyModelType = F(
         SkyModelType.physical, "Sky model: physical (spectral Rayleigh, Mie and ozone "
@@ -300,24 +309,14 @@ class Sky(Strict):
         ge=0.0, le=1.0,
     )
 
-    @field_validator("turbidity")
+    @field_validator("turbidity", "fog_density")
     @classmethod
-    def _turbidity_only_preetham(cls, value, info):
+    def _preetham_only(cls, value, info):
+        """The Preetham model's own keys do nothing under the physical sky: an error that
+        names the key that does the job there."""
         if value is not None and info.data.get("model") == SkyModelType.physical:
-            raise ValueError(
-                "only for sky.model: preetham; the physical sky's aerosol load is "
-                "sky.aerosol (visibility [km]; about turbidity 2.5 -> 30, 4 -> 15.4, "
-                "6 -> 9.4, 8 -> 6.8)")
-        return value
-
-    @field_validator("fog_density")
-    @classmethod
-    def _fog_only_preetham(cls, value, info):
-        if value is not None and info.data.get("model") == SkyModelType.physical:
-            raise ValueError(
-                "only for sky.model: preetham; the physical sky's haze is set by "
-                "sky.aerosol (visibility [km]), and sky.aerial_perspective: false turns "
-                "it off")
+            raise ValueError("only for sky.model: preetham; "
+                             + _PREETHAM_ONLY[info.field_name])
         return value
 
 
