@@ -39,8 +39,8 @@ no live export holds (`remove_stale_temporaries`: what a killed export left).
 from __future__ import annotations
 
 import errno
-import math
 import fcntl
+import math
 import os
 import re
 import shutil
