@@ -160,8 +160,8 @@ print(*peaks)
 def test_render_estimate_covers_the_measured_peak(tmp_path):
     """The constants against this machine, in one process whose kernels are loaded: a
     1280x720 render's peak RSS stays below the estimate, and the part that grows with
-    the image (the peak of 1280x720 less that of 320x180) is between half and all of the
-    estimate's per-pixel part."""
+    the image (the peak of 1280x720 less that of 320x180) is between a third and all of
+    the estimate's per-pixel part."""
     if not os.access("/proc/self/clear_refs", os.W_OK):
         pytest.skip("needs Linux's /proc/self/clear_refs to reset the peak RSS")
 
@@ -175,7 +175,10 @@ def test_render_estimate_covers_the_measured_peak(tmp_path):
     small, big = map(int, proc.stdout.split())
     assert big < estimate(1280, 720)
     grown, predicted = big - small, estimate(1280, 720) - estimate(320, 180)
-    assert predicted / 2 < grown < predicted, (grown, predicted)
+    # The growth measured 29-59 B per pixel across runs of the same code (a cold kernel
+    # cache in a fresh clone, or a warm one: the allocator reuses pages differently), so
+    # the estimate's 80 B must cover the most and stay within 3x of the least.
+    assert predicted / 3 < grown < predicted, (grown, predicted)
 
 
 def test_render_passes_count_in_the_estimate():

@@ -38,7 +38,7 @@ with compiled kernels in the cache, up to about 0.95 GB while Warp compiles them
 run on a machine, or a new build of OCEANWARP_CPU_FLAGS)."""
 PIXEL_BYTES = 80
 """A render's memory per pixel of the image at 1 sample per pixel [B]: the slope of peak
-RSS over image size, measured 59 (configs/default.yaml, 320x180 to 1280x720, this
+RSS over image size, measured 29-59 across runs (configs/default.yaml, 320x180 to 1280x720, this
 release: the frame is written by the writer thread from the image itself)."""
 SAMPLES_PIXEL_BYTES = 45
 """... and what more than one sample per pixel adds [B]: the accumulation buffer (16) and
