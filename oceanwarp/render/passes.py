@@ -74,6 +74,7 @@ from oceanwarp.render.renderer import (
     _slope_cov_above,
     _transmittance,
     aerial_lookup,
+    foam_radiance,
     horizon_far_sea,
     shade_object,
     sky_view,
@@ -229,12 +230,7 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     foam_term = wp.vec3(0.0)
     if foam > FOAM_MIN:
         # water + (foam_lit - water) foam = water (1 - foam) + foam_lit foam
-        foam_lit = brdf.object_brdf(n, v, l, sh.foam_color, sh.foam_roughness, 0.0,
-                                    sh.foam_diffuse_roughness)
-        foam_sky = brdf.eon_diffuse_albedo(wp.dot(n, v), sh.foam_color,
-                                           sh.foam_diffuse_roughness)
-        foam_lit = wp.cw_mul(foam_lit, e) + wp.cw_mul(foam_sky, sh.sky_irradiance) * (
-            1.0 / wp.pi)
+        foam_lit = foam_radiance(sh, n, v, l, e)
         keep = 1.0 - foam
         spec = spec * keep
         refl = refl * keep

@@ -418,6 +418,17 @@ def _seabed(sh: ShadeParams, depth: float):
 
 
 @wp.func
+def foam_radiance(sh: ShadeParams, n: wp.vec3, v: wp.vec3, l: wp.vec3, e: wp.vec3):
+    """Radiance of a full foam layer: its diffuse lobe under the sun (irradiance ``e``) and
+    the sky (the lobe's directional albedo). Shared by the beauty and the passes."""
+    foam_lit = brdf.object_brdf(n, v, l, sh.foam_color, sh.foam_roughness, 0.0,
+                                sh.foam_diffuse_roughness)
+    foam_sky = brdf.eon_diffuse_albedo(wp.dot(n, v), sh.foam_color,
+                                       sh.foam_diffuse_roughness)
+    return wp.cw_mul(foam_lit, e) + wp.cw_mul(foam_sky, sh.sky_irradiance) * (1.0 / wp.pi)
+
+
+@wp.func
 def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.array(dtype=vec8),
                 offsets: wp.array(dtype=wp.int32), table: wp.array(dtype=float),
                 objects: wp.array(dtype=scene.ObjectParams), object_count: int,
@@ -479,12 +490,7 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
 
     # Foam: a diffuse layer over the water.
     if foam > FOAM_MIN:
-        foam_lit = brdf.object_brdf(n, v, l, sh.foam_color, sh.foam_roughness, 0.0,
-                                    sh.foam_diffuse_roughness)
-        foam_sky = brdf.eon_diffuse_albedo(wp.dot(n, v), sh.foam_color,
-                                           sh.foam_diffuse_roughness)
-        foam_lit = wp.cw_mul(foam_lit, e) + wp.cw_mul(foam_sky, sh.sky_irradiance) * (
-            1.0 / wp.pi)
+        foam_lit = foam_radiance(sh, n, v, l, e)
         water = water + (foam_lit - water) * foam
     return water
 
