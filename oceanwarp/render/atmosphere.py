@@ -150,6 +150,19 @@ def spectrum_exp(x: spectrum):
 
 
 @wp.func
+def segment_gain(ext: spectrum, step_tr: spectrum, dt: float):
+    """int_0^dt exp(-ext s) ds = (1 - exp(-ext dt)) / ext per band (dt where ext = 0),
+    given step_tr = exp(-ext dt): what a constant source along a march step adds."""
+    gain = spectrum()
+    for k in range(wp.static(N_BANDS)):
+        if ext[k] > 0.0:
+            gain[k] = (1.0 - step_tr[k]) / ext[k]
+        else:
+            gain[k] = dt
+    return gain
+
+
+@wp.func
 def spectrum_div(a: spectrum, b: spectrum):
     """a / b per band, 0 where b is 0."""
     out = spectrum()
@@ -329,13 +342,7 @@ def integrate_scattering(atm: AtmosphereParams, tlut: wp.array2d(dtype=spectrum)
         psi = multiple_scattering_lookup(atm, mslut, r, mu_s)
         source = wp.cw_mul(t_sun, ray * phase_r + mie * phase_m) + wp.cw_mul(psi, ray + mie)
         step_tr = spectrum_exp(ext * (-dt))
-        # int_0^dt S exp(-ext s) ds = S (1 - exp(-ext dt)) / ext
-        gain = spectrum()
-        for k in range(wp.static(N_BANDS)):
-            if ext[k] > 0.0:
-                gain[k] = (1.0 - step_tr[k]) / ext[k]
-            else:
-                gain[k] = dt
+        gain = segment_gain(ext, step_tr, dt)
         lum = lum + wp.cw_mul(tr, wp.cw_mul(source, gain))
         tr = wp.cw_mul(tr, step_tr)
     return lum, tr
@@ -424,12 +431,7 @@ def multiple_scattering_table(atm: AtmosphereParams, tlut: wp.array2d(dtype=spec
                 ray, mie, ext = scattering_at(atm, r - atm.bottom_radius)
                 sca = ray + mie
                 step_tr = spectrum_exp(ext * (-dt))
-                gain = spectrum()
-                for k in range(wp.static(N_BANDS)):
-                    if ext[k] > 0.0:
-                        gain[k] = (1.0 - step_tr[k]) / ext[k]
-                    else:
-                        gain[k] = dt
+                gain = segment_gain(ext, step_tr, dt)
                 t_sun = sun_transmittance(atm, tlut, r, ms_s)
                 lum = lum + wp.cw_mul(tr, wp.cw_mul(wp.cw_mul(t_sun, sca) * iso, gain))
                 f = f + wp.cw_mul(tr, wp.cw_mul(sca, gain))
