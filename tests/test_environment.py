@@ -165,30 +165,19 @@ def test_aerial_perspective_off_and_the_preetham_fog():
         np.testing.assert_allclose(tr[0], math.exp(-1e-3 * t), rtol=0.02)
 
 
-def test_fog_density_is_refused_under_the_physical_model(tmp_path):
-    path = tmp_path / "fog.yaml"
-    path.write_text("sky:\n  fog_density: 0.001\n")
+@pytest.mark.parametrize("key, value", [("fog_density", 0.001), ("turbidity", 4.0)])
+def test_preetham_keys_are_refused_under_the_physical_model(tmp_path, key, value):
+    # The Preetham model's own keys would do nothing under the physical sky, so setting
+    # them there is an error that names the key that does the job.
+    path = tmp_path / "sky.yaml"
+    path.write_text(f"sky:\n  {key}: {value}\n")
     with pytest.raises(config.ConfigError) as err:
         config.load(path)
     msg = str(err.value)
-    assert "fog.yaml:2" in msg and "sky.fog_density" in msg and "sky.aerosol" in msg
+    assert "sky.yaml:2" in msg and f"sky.{key}" in msg and "sky.aerosol" in msg
     assert "\n" not in msg.strip()
-    path.write_text("sky:\n  model: preetham\n  fog_density: 0.001\n")
-    assert config.load(path).sky.fog_density == 0.001
-
-
-def test_turbidity_is_refused_under_the_physical_model(tmp_path):
-    # Turbidity is the Preetham fit's parameter: under the physical sky it would do
-    # nothing, so setting it there is an error that names the key that does the job.
-    path = tmp_path / "hazy.yaml"
-    path.write_text("sky:\n  turbidity: 4.0\n")
-    with pytest.raises(config.ConfigError) as err:
-        config.load(path)
-    msg = str(err.value)
-    assert "hazy.yaml:2" in msg and "sky.turbidity" in msg and "sky.aerosol" in msg
-    assert "\n" not in msg.strip()
-    path.write_text("sky:\n  model: preetham\n  turbidity: 4.0\n")
-    assert config.load(path).sky.turbidity == 4.0
+    path.write_text(f"sky:\n  model: preetham\n  {key}: {value}\n")
+    assert getattr(config.load(path).sky, key) == value
 
 
 def test_a_new_sun_reuses_the_constituents_tables(physical):
