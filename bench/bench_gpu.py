@@ -5,9 +5,10 @@
 Times, on the device, a 1920x1080 frame of configs/default.yaml including the ocean
 at N = 512 (3 cascades, foam history) with full shading at 1 and 4 samples per pixel
 (median of several frames after warm-up, data staying on the device until the
-frame is copied back), and renders one 320x180 frame on both the device and the CPU
-to report their SSIM. Needs only warp, numpy, pydantic, PyYAML, colour-science and
-scikit-image: no OpenImageIO or USD.
+frame is copied back), 3840x2160 at 4 samples, the reference integrator
+(render/reference.py) converging a 1080p frame at 256 samples, and renders one 320x180
+frame on both the device and the CPU to report their SSIM. Needs only warp, numpy,
+pydantic, PyYAML, colour-science and scikit-image: no OpenImageIO or USD.
 """
 
 from __future__ import annotations
@@ -33,6 +34,24 @@ def _time_frames(fr, frames, sync):
     return times
 
 
+def _reference(config, FrameRenderer, base, device, sync) -> float:
+    """Seconds for one converged 1080p frame of the reference integrator (256 spp)."""
+    cfg = config.load(base, ["render.width=1920", "render.height=1080",
+                             "render.integrator=reference", "render.reference_samples=256",
+                             "ocean.resolution=512"])
+    fr = FrameRenderer(cfg, device=device)
+    cfg_small = config.load(base, ["render.width=64", "render.height=36",
+                                   "render.integrator=reference", "ocean.resolution=512"])
+    FrameRenderer(cfg_small, device=device).linear(0)  # compile the module first
+    sync()
+    t = time.perf_counter()
+    fr.linear(1)
+    sync()
+    s = time.perf_counter() - t
+    print(f"{device} reference integrator 1920x1080 at 256 spp: {s:.2f} s")
+    return s
+
+
 def run(quick: bool = False, device: str = "cuda:0") -> dict:
     from oceanwarp import config
     from oceanwarp.pipeline.render import FrameRenderer
@@ -45,8 +64,9 @@ def run(quick: bool = False, device: str = "cuda:0") -> dict:
     base = ROOT / "configs" / "default.yaml"
     out = {"device": wp.get_device(device).name}
     n = 5 if quick else 20
-    for spp in (1, 4):
-        cfg = config.load(base, ["render.width=1920", "render.height=1080",
+    sizes = [(1920, 1080, 1), (1920, 1080, 4), (3840, 2160, 4)]
+    for w, h, spp in sizes:
+        cfg = config.load(base, [f"render.width={w}", f"render.height={h}",
                                  f"render.samples={spp}", "ocean.resolution=512"])
         fr = FrameRenderer(cfg, device=device)
         fr.linear(0)  # compile and warm up
@@ -62,10 +82,12 @@ def run(quick: bool = False, device: str = "cuda:0") -> dict:
         times = _time_frames(fr, range(1, n + 1), sync)  # plus the copy to the host
         for label, ts in (("on device", resident), ("with copy to host", times)):
             med = statistics.median(ts)
-            key = f"1080p_{spp}spp_ms" + ("" if label == "on device" else "_to_host")
+            key = f"{h}p_{spp}spp_ms" + ("" if label == "on device" else "_to_host")
             out[key] = {"median": med, "min": min(ts), "max": max(ts), "fps": 1000.0 / med}
-            print(f"{device} 1920x1080 {spp} spp, ocean N=512, {label}: median {med:.2f} ms "
+            print(f"{device} {w}x{h} {spp} spp, ocean N=512, {label}: median {med:.2f} ms "
                   f"(min {min(ts):.2f}, max {max(ts):.2f}) = {1000 / med:.0f} frames/s")
+    if not quick:
+        out["reference_1080p_256spp_s"] = _reference(config, FrameRenderer, base, device, sync)
     from skimage.metrics import structural_similarity
 
     cfg = config.load(base, ["render.width=320", "render.height=180"])
