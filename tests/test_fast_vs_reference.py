@@ -48,8 +48,6 @@ SPP = 16
 """Reference paths per pixel in the test (region means move by < 1 % from 16 to 64)."""
 KNOWN = {
     # (case, region): fast / reference measured at 16 spp (CPU), and why it is not met.
-    ("across_high_sun", "horizon"): "1.12: the far sea still too bright after the blocking "
-                                    "table (was 1.43; HORIZON_GAP)",
     ("into_sun", "glint_halo"): "0.87",
     ("storm_low_sun", "foreground"): "1.18 (25 pixels)",
 }
@@ -64,10 +62,19 @@ G2 keeps at 93 %; the storm's visible faces also lean further toward the eye tha
 Smith's Gaussian of the spectrum (exact-visible / Smith lobe 0.59-0.75 at 0.2-2 deg).
 `blocking` now measures both on the frame's transects once per renderer and scales the
 far sea's reflected sky (horizon band before / after: across 1.43 / 1.12, away 1.44 /
-1.08, calm 0.97 / 0.93, into 1.14 / 0.94-0.97, storm 1.75 / 1.02-1.03). What is left in
-the across view (1.12) is not diagnosed."""
+1.08, calm 0.97 / 0.93, into 1.14 / 0.94-0.97, storm 1.75 / 1.02-1.03).
+The across view's remaining 1.12 (and away's 1.08) was not the shading: with the water
+made black (water.absorption 100 /m) the first row under the horizon (row 25, 0.02-0.92
+deg down) read 1.13 at the default 4 samples, 1.08 at 16 and 1.05 at 64, 1.04-1.05 at 4x
+the resolution (16 fast pixels per test pixel): the samples' horizon footprints
+(1 / sqrt(samples) px squares around R2 points anywhere in the pixel) reached a quarter
+pixel beyond it and took in 5 % of the sky above the horizon (0.033 against the sea's
+0.008). Clipped to the pixel (`camera.horizon_split_in_pixel`) every sample count and
+resolution reads 1.04 (black water) and the horizon band (16 spp) across 1.03, away
+1.03, calm 0.94, into 0.91, storm 1.01."""
 BORDERLINE = {
-    ("away_low_sun", "horizon"): "1.08",
+    ("into_sun", "horizon"): "0.91 (0.94 before the horizon footprints kept to their pixel, "
+                             "HORIZON_GAP)",
     ("across_high_sun", "foreground"): "0.89-0.90 (0.93-0.94 before the blocking table)",
     ("away_low_sun", "foreground"): "0.90-0.91 (0.95 before the blocking table)",
     ("storm_low_sun", "mid_sea"): "0.90-0.92",

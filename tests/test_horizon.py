@@ -126,6 +126,40 @@ def test_coverage_is_the_area_of_the_pixel_below_the_horizon():
     assert np.median(mix[..., 2]) == pytest.approx(cover, abs=0.2)
 
 
+
+@pytest.mark.parametrize("render", [{"samples": 4}, {"samples": 16}])
+def test_sample_footprints_keep_to_their_pixel(render):
+    # The horizon 0.1 px above a row's top edge: that row lies wholly below it, so none
+    # of its samples' footprints (1 / sqrt(samples) px squares around R2 points anywhere
+    # in the pixel) may take in the sky above; the row above holds the pixel's own sea,
+    # 0.1 of it (the box filter's integral). Unclipped footprints reached a quarter pixel
+    # out: the row below read up to 5 % sky and the far sea 1.13x the reference (#14).
+    frame = sea()
+    base = config(0.0)
+    cp = camera.camera_params(base.camera, W, H)
+    pixel = float(cp.pixel_angle)
+    rows = np.nonzero(straddling(base).any(axis=1))[0]
+    d, _ = camera.ray_directions(base.camera, base.render.model_copy(update={"samples": 1}))
+    # The centre ray's elevation over the pixel angle: the centre's height above the
+    # horizon [px]; pitch the camera so the straddling row holds 0.1 px of sea.
+    s = math.asin(float(d[rows[0], W // 2, 1])) / pixel
+    cfg = config((0.4 - s) * pixel, passes=list(LIGHT_PASSES), **render)
+    band = straddling(cfg)
+    row = int(np.nonzero(band.any(axis=1))[0][0])
+    d, _ = camera.ray_directions(cfg.camera, cfg.render.model_copy(update={"samples": 1}))
+    assert 0.5 - math.asin(float(d[row, W // 2, 1])) / pixel == pytest.approx(0.1, abs=0.01)
+    pr = PassRenderer(cfg)
+    pr.render(frame, 0.0)
+    passes = pr.passes()
+    sky_pass, refl = (passes[n].astype(np.float64).sum(axis=-1) for n in ("sky", "reflection"))
+    assert not band[row + 1].any()
+    assert sky_pass[row + 1].max() == 0.0
+    # The straddling row: on average sky 0.9 of the sky just above (which barely changes
+    # over a pixel there); per pixel the clipped footprints of its few samples do not
+    # tile it exactly (0.85-0.98 measured at 4 samples).
+    assert float(np.mean(sky_pass[row] / sky_pass[row - 1])) == pytest.approx(0.9, abs=0.02)
+    assert refl[row].mean() > 0.0
+
 def test_box_coverage_is_exact_and_continuous():
     @wp.kernel
     def cov(u: wp.array(dtype=float), a: float, b: float, out: wp.array(dtype=float)):

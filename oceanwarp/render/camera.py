@@ -362,14 +362,14 @@ def box_coverage(u: float, a: float, b: float):
 
 
 @wp.func
-def horizon_split(cam: CameraParams, px: float, py: float, width: float):
-    """How the sample footprint (a square of ``width`` pixels centred on continuous pixel
-    (px, py)) straddles the horizon of a flat world, the image line where ray directions
-    have y = 0 (the unnormalised direction of `primary_ray` is linear in the pixel
-    position, so the line is straight): (sea coverage in [0, 1], the pixel position
-    (x, y) of the middle of the part below it, the same for the part above it).
+def horizon_split_rect(cam: CameraParams, px: float, py: float, width: float, height: float):
+    """How the sample footprint (a rectangle of ``width`` x ``height`` pixels centred on
+    continuous pixel (px, py)) straddles the horizon of a flat world, the image line where
+    ray directions have y = 0 (the unnormalised direction of `primary_ray` is linear in
+    the pixel position, so the line is straight): (sea coverage in [0, 1], the pixel
+    position (x, y) of the middle of the part below it, the same for the part above it).
 
-    The coverage is exact for the square (`box_coverage`) and every output is continuous
+    The coverage is exact for the rectangle (`box_coverage`) and every output is continuous
     in the camera and the pixel position: a float-level change of either moves them by a
     float-level amount. Where the line is not in the image plane (looking straight up or
     down) the footprint is all sea or all sky.
@@ -388,14 +388,48 @@ def horizon_split(cam: CameraParams, px: float, py: float, width: float):
         nx = gx / norm
         ny = gy / norm
         u = -g / norm  # the line, from the footprint's centre along n (toward the sky)
-        half = 0.5 * width * (wp.abs(nx) + wp.abs(ny))
-        cover = box_coverage(u, wp.abs(nx) * width, wp.abs(ny) * width)
+        half = 0.5 * (wp.abs(nx) * width + wp.abs(ny) * height)
+        cover = box_coverage(u, wp.abs(nx) * width, wp.abs(ny) * height)
         cut = wp.clamp(u, -half, half)
         s_sea = 0.5 * (cut - half)
         s_sky = 0.5 * (cut + half)
         sea = wp.vec2(px + nx * s_sea, py + ny * s_sea)
         sky = wp.vec2(px + nx * s_sky, py + ny * s_sky)
     return cover, sea, sky
+
+
+@wp.func
+def horizon_split(cam: CameraParams, px: float, py: float, width: float):
+    """`horizon_split_rect` of the square footprint of ``width`` pixels."""
+    return horizon_split_rect(cam, px, py, width, width)
+
+
+@wp.func
+def sample_square(sp: SampleParams):
+    """Side of the square the pixel's samples spread over [px] (`pixel_sample`): the pixel
+    for the box filter, 2 x GAUSSIAN_SUPPORT sigma for the Gaussian."""
+    if sp.filter == FILTER_GAUSSIAN:
+        return 2.0 * GAUSSIAN_SUPPORT * sp.sigma
+    return wp.float32(1.0)
+
+
+@wp.func
+def horizon_split_in_pixel(cam: CameraParams, sp: SampleParams, ix: int, iy: int, px: float,
+                           py: float, width: float):
+    """`horizon_split` of the sample footprint clipped to the square its pixel's samples
+    spread over (`sample_square`, centred on the pixel): a footprint near the pixel's edge
+    must not take in the sky or sea of the next pixel (with ``width`` 1 / sqrt(samples)
+    a pixel's R2 footprints reached a quarter pixel beyond it; the far sea row under the
+    horizon read 5 % sky, 1.13x the reference's box integral there)."""
+    half = 0.5 * sample_square(sp)
+    cx = float(ix) + 0.5
+    cy = float(iy) + 0.5
+    x0 = wp.max(px - 0.5 * width, cx - half)
+    x1 = wp.min(px + 0.5 * width, cx + half)
+    y0 = wp.max(py - 0.5 * width, cy - half)
+    y1 = wp.min(py + 0.5 * width, cy + half)
+    return horizon_split_rect(cam, 0.5 * (x0 + x1), 0.5 * (y0 + y1), wp.max(x1 - x0, 0.0),
+                              wp.max(y1 - y0, 0.0))
 
 
 _GOLDEN = wp.constant(wp.uint32(0x9E3779B1))

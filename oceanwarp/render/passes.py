@@ -358,7 +358,8 @@ def pass_kernel(
     sea_at = wp.vec2(px, py)
     sky_at = wp.vec2(px, py)
     if sh.horizon != 0:
-        cover, sea_at, sky_at = camera.horizon_split(cam, px, py, sh.footprint_px)
+        cover, sea_at, sky_at = camera.horizon_split_in_pixel(cam, sp, col, row, px, py,
+                                                              sh.footprint_px)
     split = int(cover > 0.0) & int(cover < 1.0) & (int(sh.horizon == 2)
                                                    | int(status != march.HIT_SURFACE))
     dv = d  # the view direction and distance of the solid part (the far sea's if split)

@@ -75,7 +75,8 @@ the sun, n the shading normal):
 Sky pixels show the sky model (`environment`) and the sun disk. A sample whose footprint
 (`camera.sample_footprint`) straddles the horizon of the flat sea (d.y = 0) mixes the
 sky and the far sea, the mean plane as ``HIT_FAR``, each seen in the middle of its part
-of the footprint, by the footprint's exact coverage (`camera.horizon_split`): not the
+of the footprint, by the footprint's exact coverage (`camera.horizon_split_in_pixel`:
+the footprint clipped to its pixel, whose box integral it is a part of): not the
 march's hit or miss of far crests, which a last-bit change of the build flips. With the
 eye inside the march slab a crest that the march hits there is kept (``horizon`` 1).
 Objects are shaded with `brdf.object_brdf` under the sun (with shadows between objects)
@@ -616,7 +617,8 @@ def shade_kernel(
     sea_at = wp.vec2(px, py)
     sky_at = wp.vec2(px, py)
     if sh.horizon != 0:
-        cover, sea_at, sky_at = camera.horizon_split(cam, px, py, sh.footprint_px)
+        cover, sea_at, sky_at = camera.horizon_split_in_pixel(cam, sp, col, row, px, py,
+                                                              sh.footprint_px)
     if oid >= 0 and (status == march.HIT_NONE or oh[0] < t):
         t = oh[0]
         color = shade_object(sh, sky_table, objects, object_count, oid, o + t * d, d)
