@@ -48,7 +48,7 @@ SPP = 16
 """Reference paths per pixel in the test (region means move by < 1 % from 16 to 64)."""
 KNOWN = {
     # (case, region): fast / reference measured at 16 spp (CPU), and why it is not met.
-    ("into_sun", "glint_halo"): "0.87",
+    ("into_sun", "glint_halo"): "0.87: the filtered normal + unresolved lobe (GLINT_GAP)",
     ("storm_low_sun", "foreground"): "1.18 (25 pixels)",
 }
 """Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
@@ -72,6 +72,21 @@ pixel beyond it and took in 5 % of the sky above the horizon (0.033 against the 
 0.008). Clipped to the pixel (`camera.horizon_split_in_pixel`) every sample count and
 resolution reads 1.04 (black water) and the horizon band (16 spp) across 1.03, away
 1.03, calm 0.94, into 0.91, storm 1.01."""
+GLINT_GAP = """Diagnosis of the into-sun glint halo (sun light only: sun on minus sun off, same
+random numbers; 64 reference paths a pixel). The reference's sun after one interface event
+is the brute-force integral of the Beckmann glitter over the frame's resolved normals plus
+the lobe above the grid (tests/test_lobe.py: 0.985 core, 0.996 halo), and its
+inter-reflections add 7 % (core) / 6 % (halo) more. Against that direct sun the fast path
+is 0.98 (core) / 0.92 (halo); by the mirror facet's tilt 0-1 sigma 0.98, 1-1.5 0.94, 1.5-2
+0.88, 2-2.5 1.03, 2.5-3 1.27, 3-4 1.51: light of the 1.5-2 sigma facets is spread into
+the tails. Not the cause (measured): the march's hits (the fast shading on the
+reference's exact surface gives the same 0.93), the lobe's variance bookkeeping (the
+pyramid's filter keeps 12-14 % less slope variance than the spectrum below pi / footprint,
+but so does the reference's bilinear grid; k_cut x 0.5 / x 2 moves the halo only to
+0.91 / 0.94), shadowing (< 1 %), Smith masking (Lambda < 1e-3 at these views), the sun
+disk, the choppy surface's slope statistics (Gaussian within 4 % of the mass per bin).
+It grows with the lobe's share: render.normal_filter 0.5 / 1 / 2 gives 0.95 / 0.93 / 0.89.
+What of the filtered-normal + lobe model spreads the halo is not found yet."""
 BORDERLINE = {
     ("into_sun", "horizon"): "0.91 (0.94 before the horizon footprints kept to their pixel, "
                              "HORIZON_GAP)",

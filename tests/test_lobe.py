@@ -17,9 +17,13 @@ from oceanwarp.util.warp_runtime import init
 
 init()
 
+import warp as wp  # noqa: E402
+
 from oceanwarp.ocean import sampling  # noqa: E402
+from oceanwarp.ocean.frame import vec8  # noqa: E402
+from oceanwarp.ocean.sampling import sample_normal  # noqa: E402
 from oceanwarp.ocean.simulate import OceanSimulation, slope_covariance_above  # noqa: E402
-from oceanwarp.render import environment, lobes  # noqa: E402
+from oceanwarp.render import camera, environment, lobes, reference  # noqa: E402
 from oceanwarp.render.passes import PassRenderer  # noqa: E402
 from oceanwarp.render.renderer import Renderer  # noqa: E402
 from oceanwarp.schema import Camera, Config, Ocean, Render, Sky, Sun, Water  # noqa: E402
@@ -301,3 +305,83 @@ def test_slope_covariance_sums_to_the_spectrums_slope_variance():
         update={"wind_direction": 90.0})})
     cov90 = slope_covariance_above(turned, ks)
     np.testing.assert_allclose(cov90[:, [1, 0]], cov[:, :2], rtol=1e-3, atol=1e-9)
+
+
+# --------------------------------------------------------------------------------------
+# The reference's glint against a brute-force integral over the frame's own normals
+# --------------------------------------------------------------------------------------
+
+
+@wp.kernel
+def _resolved_glitter_kernel(cam: camera.CameraParams, rp: reference.RefParams,
+                             fields: wp.array3d(dtype=vec8), spp: int, sun_sigma2: float,
+                             out: wp.array2d(dtype=float)):
+    """Per pixel the mean over ``spp`` jittered rays of the sun's glitter (per unit
+    irradiance) of the exact resolved surface (the reference's own tracer and finest
+    normals) with the unresolved Beckmann lobe above the grid: no shadows, no
+    inter-reflection, a pixel with a ray that misses the sea is -1."""
+    row, col = wp.tid()
+    acc = wp.float32(0.0)
+    for s in range(spp):
+        key = reference.path_key(rp.seed, row * cam.width + col, s)
+        d = camera.primary_ray(cam, float(col) + reference.rand01(key, 0),
+                               float(row) + reference.rand01(key, 1))
+        status, t, wx, wz = reference.trace_ocean(fields, rp, cam.origin, d, 1.0, 0.0,
+                                                  rp.max_distance, 0.0, 0.0)
+        if status != reference.HIT:
+            acc = -1.0e30
+        else:
+            p = cam.origin + t * d
+            smp, _gx, _gz = reference.surface_sample(fields, rp, p[0], p[2], wx, wz)
+            acc += lobes.glitter(sample_normal(smp), -d, rp.sun_dir, rp.slope_cov,
+                                 sun_sigma2, rp.ior)
+    out[row, col] = wp.max(acc / float(spp), -1.0)
+
+
+def resolved_glitter(cfg, frame, spp: int, device="cpu") -> np.ndarray:
+    """`_resolved_glitter_kernel` over the image of ``cfg`` (H x W, per unit irradiance)."""
+    rr = reference.ReferenceRenderer(cfg, device=device, samples=1, seed=3)
+    cam, rp = rr.reference_params(frame, 0.0)
+    out = wp.zeros((cam.height, cam.width), dtype=float, device=device)
+    sun_sigma2 = lobes.sun_slope_variance(float(rr.env.params.sun_angular_radius))
+    wp.launch(_resolved_glitter_kernel, dim=(cam.height, cam.width),
+              inputs=[cam, rp, frame.fields, int(spp), sun_sigma2, out], device=device)
+    return out.numpy()
+
+
+def test_reference_glint_is_the_integral_over_the_resolved_normals():
+    # The default config into the sun (96 x 54, the #14 region test's view): the
+    # reference's sun light after one interface event (next-event estimation of the
+    # disk with shadow rays; sun on minus sun off, same random numbers) against the
+    # numerical integral of the Beckmann glitter over the frame's resolved normals
+    # plus the unresolved lobe above the grid's Nyquist wavenumber. Measured
+    # 0.985 (core) and 0.996 (halo); within 3 % (64 reference paths a pixel). This pins
+    # down the glint of the reference, so the fast path's remaining gap in the halo
+    # (tests/test_fast_vs_reference.py, ("into_sun", "glint_halo")) is its own filtered
+    # normal + lobe, not the reference.
+    import oceanwarp
+
+    common = ["render.width=96", "render.height=54", "sky.aerial_perspective=false",
+              "ocean.foam.coverage=0.0"]
+    cfg = oceanwarp.load_config("configs/default.yaml", common)
+    frame = OceanSimulation(cfg).frame(0.0)
+    off = oceanwarp.load_config("configs/default.yaml", [*common, "sun.intensity=0.0"])
+    ref = [reference.render_reference(c, frame, 0.0, spp=64, seed=3, bounces=1)
+           .astype(np.float64) for c in (cfg, off)]
+    lum = np.array([0.2126, 0.7152, 0.0722])
+    ref_sun = (ref[0] - ref[1]) @ lum
+    e_sun = float(np.asarray(Renderer(cfg).env.sun_irradiance, dtype=np.float64) @ lum)
+    brute = resolved_glitter(cfg, frame, 256)
+    # The glint by the tilt beta of the facet that mirrors the sun into the eye (pixel
+    # centres) against the spectrum's total per-axis slope deviation sigma.
+    d, _ = camera.ray_directions(cfg.camera, cfg.render.model_copy(update={"samples": 1}))
+    sun = np.asarray(Renderer(cfg).env.sun_dir, dtype=np.float64)
+    h = -d.astype(np.float64) + sun
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    tan_beta = np.sqrt(np.maximum(1.0 - h[..., 1] ** 2, 0.0)) / h[..., 1]
+    sigma = math.sqrt(0.5 * frame.unresolved_slope_variance[0][1])
+    sea = brute >= 0.0
+    for lo, hi in ((0.0, 1.0), (1.0, 2.5)):
+        m = sea & (tan_beta >= lo * sigma) & (tan_beta < hi * sigma)
+        assert m.sum() > 150
+        assert e_sun * brute[m].mean() == pytest.approx(ref_sun[m].mean(), rel=0.03), (lo, hi)
