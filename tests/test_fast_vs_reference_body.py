@@ -2,7 +2,8 @@
 
 The fast path renders the optically deep body in closed form (`renderer._body`: Gordon
 et al.'s 1988 rrs with Lee et al.'s 2002 returning light, the path-length factor toward
-the view, E_d(0-) through the flat sea's Fresnel); the reference integrator
+the view, E_d(0-) through the flat sea's Fresnel, and single scattering's azimuth
+structure of both phase functions, `optics.body_azimuth_amplitudes`); the reference integrator
 (`render/reference.py`) transports light through the very same `optics.WaterMedium`
 (absorption, equivalent scattering, molecular + Henyey-Greenstein phase functions) by
 unbiased Monte Carlo. Both read one medium, so for the same sea, sky and sun the body
@@ -13,18 +14,20 @@ the reference's beauty minus the beauty of the same seed over a purely absorbing
 (what the interface reflects, inter-reflections included, takes the same random numbers
 in both and cancels; what is left is the light that came out of the water). Red carries
 no signal (clear and Chl 1 water's body is outside the sRGB gamut in red: 0); green and
-blue are held to 10 %, except Chl 1's green, which the fast path makes 11-15 % too bright
-(measured at 4-8 M paths: flat 1.15 +- 0.025, wavy 1.11 +- 0.024) and which is held to
-16 %: its backscattering is 73 % the particles', whose Henyey-Greenstein lobe is darkest
-toward the anti-solar point these views look at, an azimuth structure the fast body does
-not model (it models the molecular one). The Monte Carlo error is the standard error over
-independent seeds (heavy-tailed: the sun's next-event estimate under water carries the
-particles' forward peak), stated per case below.
+blue are held to 10 %. Chl 1's backscattering is 73 % the particles' (in green), whose
+Henyey-Greenstein lobe is darkest toward the anti-solar point these views look at: with
+the molecular azimuth structure alone the fast green was 11-15 % too bright (flat 1.149
++- 0.025, wavy 1.115 +- 0.024 at 4-8 M paths); the particles' term brings it to 1.09 and
+1.05. What is left is mostly the azimuth mean: `optics.transport_gain`'s fit leaves Chl
+1's green 4-9 % above the independent Monte Carlo of tests/test_water_optics.py. The
+Monte Carlo error is the standard error over independent seeds (heavy-tailed: the sun's
+next-event estimate under water carries the particles' forward peak), stated per case
+below.
 
 Measured at 16384 (flat) / 8192 (wavy) paths per pixel over 16 seeds (the slow test),
-fast / reference (G, B) +- standard error: flat Chl 0.05 0.984 +- 0.007, 0.967 +- 0.011;
-flat Chl 1 1.149 +- 0.025, 1.034 +- 0.018; wavy Chl 0.05 0.975 +- 0.006, 0.954 +- 0.011;
-wavy Chl 1 1.115 +- 0.024, 1.015 +- 0.017.
+fast / reference (G, B) +- standard error: flat Chl 0.05 0.997 +- 0.007, 0.995 +- 0.011;
+flat Chl 1 1.092 +- 0.025, 1.021 +- 0.018; wavy Chl 0.05 0.985 +- 0.006, 0.982 +- 0.011;
+wavy Chl 1 1.048 +- 0.024, 0.996 +- 0.017.
 """
 
 from __future__ import annotations
@@ -104,17 +107,16 @@ def _check(name, chl, spp, seeds, mc_error):
     assert fast[0] == 0.0 and abs(body[0]) <= 1e-3 * body[2], (fast, body)
     # The Monte Carlo's own error of G and B at this budget (stated per budget below).
     assert np.all(se[1:] < mc_error * body[1:]), se[1:] / body[1:]
-    tol = np.array([0.16 if chl >= 1.0 else 0.10, 0.10])  # G, B (module docstring)
-    assert np.all(np.abs(ratio - 1.0) < tol), (ratio, se[1:] / body[1:])
+    assert np.all(np.abs(ratio - 1.0) < 0.10), (ratio, se[1:] / body[1:])  # G, B: #14
 
 
 @pytest.mark.parametrize("name, chl", list(BUDGET))
 def test_fast_body_agrees_with_the_reference(name, chl):
-    """G and B within 10 % (Chl 1's green 16 %); 0.5 M paths per case for clear water, 2 M
-    for the flat Chl 1 sea (its body is the noisiest: HG's forward peak in the sun's
-    next-event estimate). Measured fast / reference (G, B): flat Chl 0.05 0.99, 0.98
-    (standard error 1.6, 3.8 %), flat Chl 1 1.13, 1.02 (4.3, 3.1 %), wavy Chl 0.05 0.95,
-    0.92 (3.9, 2.1 %); the standard error is accepted up to 5 %. About 6-25 s per case on
+    """G and B within 10 %; 0.5 M paths per case for clear water, 2 M for the flat Chl 1
+    sea (its body is the noisiest: HG's forward peak in the sun's next-event estimate).
+    Measured fast / reference (G, B): flat Chl 0.05 1.006, 1.006 (standard error 1.6,
+    3.8 %), flat Chl 1 1.070, 1.005 (4.3, 3.1 %), wavy Chl 0.05 0.959, 0.945 (3.9, 2.1 %);
+    the standard error is accepted up to 5 %. About 6-25 s per case on
     2 cores. A heavy-tailed estimator's standard error from 8 seeds is itself uncertain:
     the slow test repeats every case at 4-8x the paths."""
     _check(name, chl, BUDGET[(name, chl)], 8, 0.05)

@@ -258,9 +258,13 @@ def test_rendered_body_is_the_deep_reflectance_and_below_one_minus_fresnel():
     g_sun, g_sky = optics.body_gain(medium, mu_s), optics.body_gain(medium, mu_k)
     e_below = (sun * g_sun * mu * (1.0 - f_sun) * (mu_s + 1.0) / (mu_s + mu_v)
                + sky * g_sky * (1.0 - _fresnel_albedo(1.333)) * (mu_k + 1.0) / (mu_k + mu_v))
-    # ... plus the molecular single scattering's azimuth structure (the sun ahead here:
-    # scattering angles nearer 90 degrees than the azimuth's mean, -7 % in green), at the
-    # central view: E_0 b_w (p_w(psi) - <p_w>) / (c (mu_s + mu_v)).
+    # ... plus single scattering's azimuth structure (the sun ahead here: scattering angles
+    # nearer 90 degrees than the azimuth's mean), at the central view: E_0 [b_w (p_w(psi) -
+    # <p_w>) / c_2 + b_p (p_HG(psi) - <p_HG>) / (a + b_b)] / (mu_s + mu_v), c_2 = a + b_w
+    # (1 - 2 k / (5 (3 + k))) + b_p (1 - g^2) the extinction of p_w's P_2 structure
+    # (`optics.body_azimuth_amplitudes`), <p_HG> by quadrature here.
+    from scipy.integrate import quad
+
     n = 1.333
     d = np.array([0.0, -1.0, -1.0]) / math.sqrt(2.0)
     w_up = -np.array([d[0] / n, -mu_v, d[2] / n])
@@ -269,10 +273,16 @@ def test_rendered_body_is_the_deep_reflectance_and_below_one_minus_fresnel():
     k = optics.MOLECULAR_PHASE_ANISOTROPY
     dp = 3.0 * k / (4.0 * math.pi * (3.0 + k)) * (
         cos_psi**2 - (mu_s**2 * mu_v**2 + 0.5 * (1.0 - mu_s**2) * (1.0 - mu_v**2)))
-    b = np.array(medium.scattering)
+    a, b = np.array(medium.absorption), np.array(medium.scattering)
     b_w = np.array(medium.molecular_fraction) * b
-    azimuth = sun * mu * (1.0 - f_sun) * b_w * dp / ((np.array(medium.absorption) + b)
-                                                      * (mu_s + mu_v))
+    b_p, g = b - b_w, np.array(medium.particle_g)
+    sin_sv = math.sqrt((1.0 - mu_s**2) * (1.0 - mu_v**2))
+    dp_hg = np.array([_hg(gc, cos_psi) - quad(
+        lambda phi, gc=gc: _hg(gc, -mu_s * mu_v + sin_sv * math.cos(phi)), 0.0, math.pi)[0]
+        / math.pi for gc in g])
+    c_2 = a + b_w * (1.0 - 2.0 * k / (5.0 * (3.0 + k))) + b_p * (1.0 - g * g)
+    azimuth = sun * mu * (1.0 - f_sun) * (b_w * dp / c_2 + b_p * dp_hg / (
+        a + np.array(medium.backscattering))) / (mu_s + mu_v)
     expected = (rrs * e_below + azimuth) * (1.0 - f_view) / n**2
     np.testing.assert_allclose(body.mean(axis=0), expected, rtol=0.02)
     assert np.all(body[:, 2] > body[:, 1]) and np.all(body[:, 1] > body[:, 0])
@@ -397,3 +407,41 @@ def test_transport_gain_fit():
     g0 = optics.body_gain(optics.water_medium(Water(chlorophyll=1.0)), 0.8)
     g1 = optics.body_gain(optics.water_medium(Water(chlorophyll=0.05)), 0.8)
     assert np.all(g0[1:] > g1[1:]) and np.all(g1[1:] > 1.0)
+
+
+# ----------------------------------------------------------------------------- azimuth
+
+def test_elliptic_e_kernel_matches_scipy():
+    # Abramowitz and Stegun 17.3.36 (|error| <= 2e-8) in float32 against scipy's ellipe,
+    # over the m the body reaches (<= 0.9) and beyond: within 2e-6 relative.
+    from scipy.special import ellipe
+
+    m = np.concatenate([np.linspace(0.0, 0.99, 100), [0.999, 0.9999]])
+    np.testing.assert_allclose(optics.elliptic_e_wp(m), ellipe(m), rtol=2e-6)
+
+
+def _hg(g, cos_psi):
+    return (1.0 - g * g) / (4.0 * math.pi * (1.0 + g * g - 2.0 * g * cos_psi) ** 1.5)
+
+
+@pytest.mark.parametrize("g", [0.0, 0.5, 0.9, 0.967, -0.4])
+def test_henyey_greenstein_azimuth_mean_matches_quadrature(g):
+    # The closed form (elliptic E) against scipy's quadrature of HG over the relative
+    # azimuth, for a beam going down at mu_s scattered up toward mu_v (cos psi = -mu_s mu_v
+    # + sin_s sin_v cos phi), cosines across Snell's window and past it: within 1e-5.
+    from scipy.integrate import quad
+
+    mu = [(1.0, 0.8), (0.85, 0.85), (0.7, 0.95), (0.66, 0.66), (0.3, 0.5), (0.95, 0.05)]
+    mu_s, mu_v = (np.array(x) for x in zip(*mu, strict=True))
+    fast = optics.henyey_greenstein_azimuth_mean_wp(g, mu_s, mu_v)
+    for i, (s, v) in enumerate(mu):
+        sin_sv = math.sqrt((1.0 - s * s) * (1.0 - v * v))
+        mean = quad(lambda phi, c=-s * v, d=sin_sv: _hg(g, c + d * math.cos(phi)), 0.0,
+                    math.pi, epsabs=0.0, epsrel=1e-10)[0] / math.pi
+        assert fast[i] == pytest.approx(mean, rel=1e-5), (s, v)
+    # ... and it is the mean of a normalised phase function: over mu_v in [-1, 1] (the
+    # whole sphere), 2 pi int <p> dmu_v = 1.
+    mu_v = np.linspace(-1.0, 1.0, 20001)
+    sphere = 2.0 * math.pi * np.trapezoid(
+        optics.henyey_greenstein_azimuth_mean_wp(g, 0.8, -mu_v), mu_v)
+    assert sphere == pytest.approx(1.0, rel=1e-3)

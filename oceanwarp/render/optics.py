@@ -18,6 +18,7 @@ import functools
 import math
 
 import numpy as np
+import warp as wp
 
 # Pope, R. M. and Fry, E. S. (1997), "Absorption spectrum (380-700 nm) of pure water.
 # II. Integrating cavity measurements", Applied Optics 36(33), 8710-8723, Table 3.
@@ -687,3 +688,129 @@ def water_body_rrs_rgb(water_cfg) -> np.ndarray:
     factor and `body_gain`.
     """
     return water_medium(water_cfg).body_rrs
+
+
+# ----------------------------------------------------------------------------- azimuth
+
+# Single scattering of a collimated beam in a semi-infinite medium (Chandrasekhar 1960,
+# Radiative Transfer, ch. I): the beam of irradiance E_0 on the horizontal, going down at
+# cosine mu_s, sends up toward cosine mu_v the radiance L_1 = E_0 b p(psi) / (c (mu_s +
+# mu_v)), psi the angle between the two. The fast body (`renderer._body`) models the
+# azimuthal mean of the upwelling light (Gordon's rrs, the path-length factor, the fitted
+# gain: all azimuth means) and adds this term's departure from its own azimuthal mean,
+# b (p(psi) - <p>_phi) E_0 / (c' (mu_s + mu_v)), for both phase functions. The particles'
+# Henyey-Greenstein lobe (g ~ 0.95-0.97) scatters 99 % of their light forward, which goes
+# on nearly as if unscattered (with the plain c = a + b both terms are 5-7x weaker for
+# Chl 1, where b_p / (a + b_b) ~ 7). For the particles' own structure c' is the quasi-
+# single-scattering extinction a + b_b of Gordon, H. R. (1973), "Simple calculation of
+# the diffuse reflectance of the ocean", Applied Optics 12(12), 2803-2804. The molecular
+# p_w ~ 1 + k cos^2 psi is a P_2 structure, and small-angle scattering multiplies a beam's
+# Legendre moment l by the phase function's, g^l for HG and 2k / (5 (3 + k)) for p_w's
+# l = 2: its extinction is c_2 = a + b_w (1 - 2k / (5 (3 + k))) + b_p (1 - g^2) (between
+# a + b_b and c: 0.097 /m against 0.070 and 0.55 for Chl 1's green). Against the
+# independent Monte Carlo (400k photons, Chl 1 green, refracted sun and view 32 degrees
+# from the nadir) the anti-solar azimuth structure is -7 % of the mean; this gives -6 %.
+#
+# HG's azimuthal mean is closed-form. With cos psi = -mu_s mu_v + sin_s sin_v cos phi,
+# p_HG = (1 - g^2) / (4 pi (A - B cos phi)^(3/2)), A = 1 + g^2 + 2 g mu_s mu_v,
+# B = 2 g sin_s sin_v, and (1 / pi) int_0^pi (A - B cos phi)^(-3/2) dphi
+# = 2 E(m) / (pi (A - B) sqrt(A + B)), m = 2 B / (A + B) (Gradshteyn and Ryzhik 2.571.5),
+# E the complete elliptic integral of the second kind, here by the polynomial of
+# Abramowitz, M. and Stegun, I. A. (1964), Handbook of Mathematical Functions, 17.3.36
+# (|error| <= 2e-8 for 0 <= m < 1). Below the surface both cosines lie inside Snell's
+# window (<= 48.6 degrees from the vertical), so psi >= 83 degrees and m <= 0.9 here.
+_AS_17_3_36_A = (0.44325141463, 0.06260601220, 0.04757383546, 0.01736506451)
+_AS_17_3_36_B = (0.24998368310, 0.09200180037, 0.04069697526, 0.00526449639)
+_E_A1, _E_A2, _E_A3, _E_A4 = (wp.constant(x) for x in _AS_17_3_36_A)
+_E_B1, _E_B2, _E_B3, _E_B4 = (wp.constant(x) for x in _AS_17_3_36_B)
+
+
+@wp.func
+def elliptic_e(m: float):
+    """Complete elliptic integral of the second kind E(m) = int_0^(pi/2) sqrt(1 - m sin^2)
+    for 0 <= m < 1 (Abramowitz and Stegun 17.3.36, parameter m = k^2)."""
+    m1 = wp.max(1.0 - m, 1.0e-12)
+    a = 1.0 + m1 * (_E_A1 + m1 * (_E_A2 + m1 * (_E_A3 + m1 * _E_A4)))
+    b = m1 * (_E_B1 + m1 * (_E_B2 + m1 * (_E_B3 + m1 * _E_B4)))
+    return a - b * wp.log(m1)
+
+
+@wp.func
+def henyey_greenstein(g: float, cos_psi: float):
+    """The Henyey-Greenstein phase function p(psi) of asymmetry g [1/sr]."""
+    d = 1.0 + g * g - 2.0 * g * cos_psi
+    return (1.0 - g * g) / (4.0 * wp.pi * d * wp.sqrt(d))
+
+
+@wp.func
+def henyey_greenstein_azimuth_mean(g: float, mu_s: float, mu_v: float):
+    """<p_HG(psi)>_phi [1/sr]: HG's mean over the relative azimuth for a beam going down at
+    cosine ``mu_s`` scattered up toward cosine ``mu_v`` (closed form, see above)."""
+    sin_sv = wp.sqrt(wp.max((1.0 - mu_s * mu_s) * (1.0 - mu_v * mu_v), 0.0))
+    a = 1.0 + g * g + 2.0 * g * mu_s * mu_v
+    b = 2.0 * wp.abs(g) * sin_sv
+    s = a + b
+    return (1.0 - g * g) * elliptic_e(2.0 * b / s) / (2.0 * wp.pi * wp.pi * (a - b) * wp.sqrt(s))
+
+
+@wp.func
+def particle_azimuth_structure(g: wp.vec3, cos_psi: float, mu_s: float, mu_v: float):
+    """p_HG(psi) - <p_HG>_phi per channel [1/sr]: the particles' single scattering
+    toward ``cos_psi`` less its mean over the azimuth (`renderer._body`)."""
+    return wp.vec3(
+        henyey_greenstein(g[0], cos_psi) - henyey_greenstein_azimuth_mean(g[0], mu_s, mu_v),
+        henyey_greenstein(g[1], cos_psi) - henyey_greenstein_azimuth_mean(g[1], mu_s, mu_v),
+        henyey_greenstein(g[2], cos_psi) - henyey_greenstein_azimuth_mean(g[2], mu_s, mu_v))
+
+
+@wp.kernel
+def _elliptic_e_kernel(m: wp.array(dtype=float), out: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = elliptic_e(m[i])
+
+
+@wp.kernel
+def _hg_azimuth_mean_kernel(g: wp.array(dtype=float), mu_s: wp.array(dtype=float),
+                            mu_v: wp.array(dtype=float), out: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = henyey_greenstein_azimuth_mean(g[i], mu_s[i], mu_v[i])
+
+
+def _launch(kernel, arrays, device):
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float32) for x in arrays))
+    n = arrays[0].size
+    if n == 0:
+        return np.zeros(arrays[0].shape)
+    ins = [wp.array(x.ravel(), dtype=float, device=device) for x in arrays]
+    out = wp.empty(n, dtype=float, device=device)
+    wp.launch(kernel, dim=n, inputs=[*ins, out], device=device)
+    return out.numpy().astype(np.float64).reshape(arrays[0].shape)
+
+
+def elliptic_e_wp(m, device=None) -> np.ndarray:
+    """`elliptic_e` evaluated by a kernel on ``device``, for arrays of m in [0, 1)."""
+    return _launch(_elliptic_e_kernel, (m,), device)
+
+
+def henyey_greenstein_azimuth_mean_wp(g, mu_s, mu_v, device=None) -> np.ndarray:
+    """`henyey_greenstein_azimuth_mean` evaluated by a kernel on ``device`` [1/sr]
+    (arrays broadcast together)."""
+    return _launch(_hg_azimuth_mean_kernel, (g, mu_s, mu_v), device)
+
+
+def body_azimuth_amplitudes(medium: WaterMedium) -> tuple[np.ndarray, np.ndarray]:
+    """(molecular, particle) per channel: the factors that turn the phase functions'
+    departures from their azimuthal means into the body's azimuth structure over E_0 /
+    (mu_s + mu_v) (`renderer._body`): b_w / c_2 x 3 k / (4 pi (3 + k)) [1/sr] (it
+    multiplies cos^2 psi - <cos^2 psi>_phi, Morel 1974's p_w) and b_p / (a + b_b) [1] (it
+    multiplies p_HG(psi) - <p_HG>_phi [1/sr]); a + b_b is Gordon's (1973) quasi-single-
+    scattering extinction, c_2 that of p_w's P_2 structure (see above)."""
+    a = np.asarray(medium.absorption, dtype=np.float64)
+    b = np.asarray(medium.scattering, dtype=np.float64)
+    bb = np.asarray(medium.backscattering, dtype=np.float64)
+    f = np.asarray(medium.molecular_fraction, dtype=np.float64)
+    g = np.asarray(medium.particle_g, dtype=np.float64)
+    k = float(medium.molecular_anisotropy)
+    b_w, b_p = f * b, (1.0 - f) * b
+    c_2 = np.maximum(a + b_w * (1.0 - 2.0 * k / (5.0 * (3.0 + k))) + b_p * (1.0 - g * g), 1e-30)
+    return b_w / c_2 * 3.0 * k / (4.0 * math.pi * (3.0 + k)), b_p / np.maximum(a + bb, 1e-30)

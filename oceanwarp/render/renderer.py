@@ -46,7 +46,8 @@ the sun, n the shading normal):
   the sky's irradiance-weighted 0.86) is weighted by (mu_i + 1) / (mu_i + mu_v), single
   scattering's path-length factor, and by `optics.body_gain` (the medium's phase
   functions send back more of low light, fitted to a Monte Carlo of the medium); the sun
-  adds molecular single scattering's azimuth structure (`_body`). Held to the
+  adds single scattering's azimuth structure of the molecular and the Henyey-Greenstein
+  particle phase functions (`_body`, `optics.body_azimuth_amplitudes`). Held to the
   independent Monte Carlo (tests/test_water_optics.py, 6 % on the view mean) and to the
   reference integrator (tests/test_fast_vs_reference_body.py, 10 %).
   Artistic, on top and off by default: the Atlas 2019 terms
@@ -126,6 +127,7 @@ from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, t
     sky_lookup,
     sky_table_direction,
 )
+from oceanwarp.render.optics import particle_azimuth_structure
 from oceanwarp.schema import Config
 from oceanwarp.util import parallel, warp_runtime
 
@@ -203,8 +205,12 @@ class ShadeParams:
     body_sun_w: wp.vec3
     """Propagation direction of the refracted sun under water (down) [1]."""
     body_molecular: wp.vec3
-    """b_w / c x 3 k / (4 pi (3 + k)) per channel: the molecular single scattering's phase
-    amplitude over the extinction [1/sr] (`_body`'s azimuth term)."""
+    """b_w / c_2 x 3 k / (4 pi (3 + k)) per channel: the molecular single scattering's phase
+    amplitude over its extinction [1/sr] (`optics.body_azimuth_amplitudes`)."""
+    body_particle: wp.vec3
+    """b_p / (a + b_b) per channel: the particles' share of it [1] (`_body`'s azimuth term)."""
+    body_particle_g: wp.vec3
+    """Henyey-Greenstein asymmetry of the particles per channel [1]."""
     scatter: wp.vec3
     k_crest: float
     k_view: float
@@ -345,13 +351,16 @@ def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float, w_up: wp.vec3):
     albedo; each weighted by the path-length factor (mu_i + 1) / (mu_i + mu_v) of light
     arriving at cosine mu_i (single scattering's 1 / (mu_i + mu_v), 1 at nadir view where
     rrs holds) and by the medium's gain for light arriving at mu_i (`optics.body_gain`);
-    that is the mean over the azimuth. The sun's part adds the azimuth structure of
-    molecular single scattering, exact for a semi-infinite medium: E_0 b_w (p_w(psi) -
-    <p_w>_phi) / (c (mu_s + mu_v)), psi the scattering angle from the refracted sun to
-    w_up, <p_w>_phi its mean over the azimuth (p_w ~ 1 + k cos^2: <cos^2 psi> = mu_s^2
-    mu_v^2 + (1 - mu_s^2)(1 - mu_v^2) / 2); the particles' (Henyey-Greenstein) azimuth
-    structure is left out (it keeps Chl 1's green 11-15 % too bright toward the
-    anti-solar point, tests/test_fast_vs_reference_body.py)."""
+    that is the mean over the azimuth. The sun's part adds the azimuth structure of single
+    scattering in a semi-infinite medium, for both phase functions:
+    E_0 [b_w (p_w(psi) - <p_w>_phi) / c_2 + b_p (p_HG(psi) - <p_HG>_phi) / (a + b_b)]
+    / (mu_s + mu_v), psi the scattering angle from the refracted sun to w_up, <.>_phi the
+    mean over the azimuth (p_w ~ 1 + k cos^2: <cos^2 psi> = mu_s^2 mu_v^2 + (1 - mu_s^2)
+    (1 - mu_v^2) / 2; HG's in closed form, `optics.henyey_greenstein_azimuth_mean`),
+    a + b_b Gordon's (1973) quasi-single-scattering extinction and c_2 that of p_w's P_2
+    structure under the particles' forward scattering (`optics.body_azimuth_amplitudes`).
+    HG's lobe is darkest toward the anti-solar point: without its term Chl 1's green was
+    11-15 % too bright there (tests/test_fast_vs_reference_body.py)."""
     mv = wp.clamp(w_up[1], 0.0, 1.0)
     f_sun = (sh.body_mu_sun + 1.0) / (sh.body_mu_sun + mv)
     f_sky = (sh.body_mu_sky + 1.0) / (sh.body_mu_sky + mv)
@@ -362,8 +371,9 @@ def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float, w_up: wp.vec3):
     cos_psi = wp.dot(sh.body_sun_w, w_up)
     mean_cos2 = ms * ms * mv * mv + 0.5 * (1.0 - ms * ms) * (1.0 - mv * mv)
     e_0 = e_sun * (wp.max(sun_cos, 0.0) * (1.0 - sh.sun_fresnel))
-    azimuth = wp.cw_mul(sh.body_molecular, e_0) * (
-        (cos_psi * cos_psi - mean_cos2) / (wp.max(ms + mv, 1.0e-3) * sh.ior * sh.ior))
+    structure = sh.body_molecular * (cos_psi * cos_psi - mean_cos2) + wp.cw_mul(
+        sh.body_particle, particle_azimuth_structure(sh.body_particle_g, cos_psi, ms, mv))
+    azimuth = wp.cw_mul(structure, e_0) * (1.0 / (wp.max(ms + mv, 1.0e-3) * sh.ior * sh.ior))
     return wp.cw_mul(sh.body_rrs, e_d) + azimuth
 
 
@@ -831,17 +841,14 @@ class Renderer:
         body_rrs = medium.body_rrs / float(w.ior) ** 2  # the reference's medium too
         mu_sun_w = math.sqrt(max(1.0 - (1.0 - sun_mu**2) / float(w.ior) ** 2, 0.0))
         mu_sky_w = _refracted_sky_cosine(float(w.ior))
-        # The refracted sun's propagation direction, and b_w / c x the molecular phase's
-        # amplitude 3 k / (4 pi (3 + k)) (Morel 1974) for `_body`'s azimuth term.
+        # The refracted sun's propagation direction, and the amplitudes of `_body`'s
+        # azimuth term (molecular, Morel 1974; particles, Henyey-Greenstein).
         l = np.asarray(self.env.sun_dir, dtype=np.float64)
         sun_w = np.array([-l[0] / float(w.ior), -mu_sun_w, -l[2] / float(w.ior)])
-        b = np.asarray(medium.scattering, dtype=np.float64)
-        k = float(medium.molecular_anisotropy)
-        molecular = (np.asarray(medium.molecular_fraction, dtype=np.float64) * b
-                     / np.maximum(absorption + b, 1e-30) * 3.0 * k / (4.0 * math.pi * (3.0 + k)))
+        molecular, particle = optics.body_azimuth_amplitudes(medium)
         return (sun_fresnel, absorption, attenuation, body_rrs, mu_sun_w, mu_sky_w,
                 optics.body_gain(medium, mu_sun_w), optics.body_gain(medium, mu_sky_w),
-                sun_w, molecular)
+                sun_w, molecular, particle, np.asarray(medium.particle_g, dtype=np.float64))
 
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
@@ -857,9 +864,11 @@ class Renderer:
         sh.ior = float(w.ior)
         sh.fresnel_albedo = _fresnel_albedo(float(w.ior))
         (sh.sun_fresnel, absorption, attenuation, body_rrs, sh.body_mu_sun,
-         sh.body_mu_sky, sun_gain, sky_gain, sun_w, molecular) = self._optics
+         sh.body_mu_sky, sun_gain, sky_gain, sun_w, molecular, particle, g) = self._optics
         sh.body_sun_w = wp.vec3(*sun_w.astype(np.float32))
         sh.body_molecular = wp.vec3(*molecular.astype(np.float32))
+        sh.body_particle = wp.vec3(*particle.astype(np.float32))
+        sh.body_particle_g = wp.vec3(*g.astype(np.float32))
         sh.body_sun_gain = wp.vec3(*np.asarray(sun_gain, dtype=np.float32))
         sh.body_sky_gain = wp.vec3(*np.asarray(sky_gain, dtype=np.float32))
         sh.seabed_albedo = wp.vec3(*w.seabed_albedo)
