@@ -252,6 +252,56 @@ def beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3,
 
 
 @wp.func
+def beckmann_d_slope_space(h: wp.vec3, n: wp.vec3, slope_cov: wp.vec3) -> float:
+    """NDF of unresolved Gaussian slopes that add to a resolved facet's own slopes in world
+    slope space (a surface is a sum of waves, so its slopes add): for a unit mean normal
+    ``n`` (world slopes s_n = -(n.x, n.z) / n.y) and a microfacet normal ``h`` (s_h),
+    D(h) = n.y p(s_h - s_n) / cos^4(theta_h), with p the Gaussian of ``slope_cov`` in world
+    (x, z) slopes and theta_h h's angle from the vertical: LEAN / LEADR mapping's
+    composition of meso- and micro-scale slopes (Olano and Baker 2010; Dupuy et al. 2013,
+    "Linear efficient antialiased displacement and reflectance mapping"). Normalised over
+    the facet, int D (h.n) dw_h = 1 (the n.y factor turns density per horizontal area
+    into density per facet area); `beckmann_d_aniso` for n = +Y. Rotating the lobe into
+    n's tangent frame instead adds the tilts as angles, which spreads a tilted facet's
+    lobe into heavier slope tails the wider the lobe is."""
+    hl = wp.length(h)
+    if hl <= 0.0 or h[1] <= 0.0 or n[1] <= 0.0:
+        return 0.0
+    c = h[1] / hl
+    zx = n[0] / n[1] - h[0] / h[1]
+    zz = n[2] / n[1] - h[2] / h[1]
+    c2 = c * c
+    return n[1] * gaussian_slope_pdf(zx, zz, slope_cov) / (c2 * c2)
+
+
+@wp.func
+def slope_space_beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3,
+                                  eta: float) -> float:
+    """Reflection f = D F(v.h) G2 / (4 |n.l| |n.v|) off a resolved facet of normal ``n``
+    whose unresolved slopes (world covariance ``slope_cov``) add in slope space
+    (`beckmann_d_slope_space`), exact dielectric Fresnel, height-correlated Smith G2 of
+    the lobe about n (masking is a small part of a glint). Times (n.l) E_sun it is Cox
+    and Munk's glitter E F p G2 / (4 cos(theta_v) cos^4(beta)) for n = +Y."""
+    cos_v = wp.dot(n, v)
+    cos_l = wp.dot(n, l)
+    if cos_v <= 0.0 or cos_l <= 0.0:
+        return 0.0
+    h = v + l
+    hl = wp.length(h)
+    if hl <= 0.0:
+        return 0.0
+    h = h / hl
+    d = beckmann_d_slope_space(h, n, slope_cov)
+    if d <= 0.0:
+        return 0.0
+    tx, tz = slope_frame(n)
+    g = 1.0 / (1.0 + beckmann_lambda_aniso(to_slope_frame(v, n, tx, tz), slope_cov)
+               + beckmann_lambda_aniso(to_slope_frame(l, n, tx, tz), slope_cov))
+    f = fresnel_dielectric(wp.dot(v, h), eta)
+    return d * g * f / wp.max(4.0 * cos_v * cos_l, SPECULAR_DENOM_MIN)
+
+
+@wp.func
 def dielectric_beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3,
                                  eta: float) -> float:
     """`beckmann_specular` with the exact dielectric Fresnel F(v.h) (``eta`` = n_in/n_out)."""
@@ -715,6 +765,13 @@ def _beckmann_aniso_kernel(
 
 
 @wp.kernel
+def _beckmann_d_slope_space_kernel(h: wp.array(dtype=wp.vec3), n: wp.array(dtype=wp.vec3),
+                                   slope_cov: wp.array(dtype=wp.vec3), d: wp.array(dtype=float)):
+    i = wp.tid()
+    d[i] = beckmann_d_slope_space(h[i], n[i], slope_cov[i])
+
+
+@wp.kernel
 def _beckmann_specular_kernel(
     n: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
@@ -840,6 +897,14 @@ def beckmann_aniso_np(w, slope_cov, device="cpu") -> tuple[np.ndarray, np.ndarra
     shape, _, (ww, cov) = _broadcast((), (w, slope_cov))
     d, lam = _launch(_beckmann_aniso_kernel, shape, [ww, cov], [(float, 1)] * 2, device)
     return d, lam
+
+
+def beckmann_d_slope_space_np(h, n, slope_cov, device="cpu") -> np.ndarray:
+    """``beckmann_d_slope_space(h, n, slope_cov)`` elementwise: world microfacet normals
+    ``h`` and unit mean normals ``n`` (..., 3), world slope covariances (..., 3)."""
+    shape, _, (hh, nn, cov) = _broadcast((), (h, n, slope_cov))
+    return _launch(_beckmann_d_slope_space_kernel, shape, [hh, nn, cov], [(float, 1)],
+                   device)[0]
 
 
 def beckmann_specular_np(n, v, l, slope_cov, fresnel=1.0, eta=None,

@@ -224,9 +224,11 @@ def reflected_sky(lt: LobeTables, n: wp.vec3, v: wp.vec3, slope_cov: wp.vec3, et
 def glitter(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3, sun_sigma2: float,
             eta: float) -> float:
     """The sun's glitter per unit sun irradiance: the anisotropic Beckmann reflection
-    f (n.l) with the sun disk's per-axis slope variance ``sun_sigma2`` added."""
+    f (n.l) with the sun disk's per-axis slope variance ``sun_sigma2`` added, the lobe's
+    slopes adding to the filtered normal's in world slope space
+    (`brdf.slope_space_beckmann_specular`)."""
     cov = slope_cov + wp.vec3(sun_sigma2, sun_sigma2, 0.0)
-    return brdf.dielectric_beckmann_specular(n, v, l, cov, eta) * wp.max(wp.dot(n, l), 0.0)
+    return brdf.slope_space_beckmann_specular(n, v, l, cov, eta) * wp.max(wp.dot(n, l), 0.0)
 
 
 @wp.func
