@@ -568,8 +568,8 @@ def horizon_far_sea(sh: ShadeParams, o: wp.vec3, d: wp.vec3):
     return t, p
 
 
-@wp.kernel
-def shade_kernel(
+@wp.func(inline=True)
+def shade_pixel(
     cam: camera.CameraParams,
     sp: camera.SampleParams,
     sh: ShadeParams,
@@ -583,30 +583,15 @@ def shade_kernel(
     hits: wp.array2d(dtype=wp.vec4),
     object_hits: wp.array2d(dtype=wp.vec2),
     sky_rows: wp.array(dtype=wp.int32),
-    row0: int,
-    row_step: int,
+    row: int,
+    col: int,
     sample: int,
     accum: wp.array2d(dtype=wp.vec4),
     out: wp.array2d(dtype=wp.vec3),
-    group_list: wp.array(dtype=wp.int32),
     lanes: int,
 ):
-    """Shade one sample of every pixel of rows row0 + i row_step and accumulate it.
-
-    ``accum[row, col]`` holds (sum w L, sum w); the last sample writes the weighted mean
-    into ``out``. With ``lanes`` > 0 the launch is (entries, lanes) over the groups of
-    ``group_list`` (row * groups + group, `march.launch_march`'s list) instead of rows,
-    adaptive sampling's refinement: the sum starts from the centre sample in ``out``.
-    """
-    i, col = wp.tid()
-    row = row0 + i * row_step
-    if lanes > 0:
-        e = group_list[i]
-        groups = (cam.width + lanes - 1) // lanes
-        row = e // groups
-        col = (e % groups) * lanes + col
-        if col >= cam.width:
-            return
+    """One sample of pixel (col, row), shaded and accumulated: `shade_kernel`'s work per
+    pixel (inlined into its loop over a thread's pixels)."""
     px, py, w = camera.pixel_sample(sp, col, row, sample)
     d = camera.primary_ray(cam, px, py)
     o = cam.origin
@@ -679,6 +664,55 @@ def shade_kernel(
         if sample == sp.samples - 1:
             inv = 1.0 / wp.max(acc[3], 1.0e-30)
             out[row, col] = wp.vec3(acc[0] * inv, acc[1] * inv, acc[2] * inv)
+
+
+@wp.kernel
+def shade_kernel(
+    cam: camera.CameraParams,
+    sp: camera.SampleParams,
+    sh: ShadeParams,
+    sp_sky: sky.SkyParams,
+    sky_table: wp.array2d(dtype=wp.vec3),
+    data: wp.array(dtype=vec8),
+    offsets: wp.array(dtype=wp.int32),
+    table: wp.array(dtype=float),
+    objects: wp.array(dtype=scene.ObjectParams),
+    object_count: int,
+    hits: wp.array2d(dtype=wp.vec4),
+    object_hits: wp.array2d(dtype=wp.vec2),
+    sky_rows: wp.array(dtype=wp.int32),
+    row0: int,
+    row_step: int,
+    sample: int,
+    accum: wp.array2d(dtype=wp.vec4),
+    out: wp.array2d(dtype=wp.vec3),
+    group_list: wp.array(dtype=wp.int32),
+    lanes: int,
+    span: int,
+):
+    """Shade one sample of every pixel of rows row0 + i row_step and accumulate it.
+
+    ``accum[row, col]`` holds (sum w L, sum w); the last sample writes the weighted mean
+    into ``out``. Each thread shades ``span`` adjacent pixels of a row in turn
+    (`shade_pixel`; the launch is (rows, ceil(width / span))): on the CPU a Warp thread's
+    own cost -- unravelling its index by integer divisions, copying the arguments -- is
+    then paid once per ``span`` pixels instead of per pixel; on CUDA one pixel per
+    thread. With ``lanes`` > 0 the launch is (entries, lanes / span) over the groups of
+    ``group_list`` (row * groups + group, `march.launch_march`'s list) instead of rows,
+    adaptive sampling's refinement: the sum starts from the centre sample in ``out``.
+    """
+    i, j = wp.tid()
+    row = row0 + i * row_step
+    col0 = j * span
+    if lanes > 0:
+        e = group_list[i]
+        groups = (cam.width + lanes - 1) // lanes
+        row = e // groups
+        col0 = (e % groups) * lanes + col0
+    for col in range(col0, wp.min(col0 + span, cam.width)):
+        shade_pixel(cam, sp, sh, sp_sky, sky_table, data, offsets, table, objects,
+                    object_count, hits, object_hits, sky_rows, row, col, sample, accum, out,
+                    lanes)
 
 
 # ----------------------------------------------------------------------------- host
@@ -1003,12 +1037,13 @@ class Renderer:
                                   self._hits, self._object_hits, self._steps, row0, rows, s,
                                   device=dev, lanes=self.lanes, row_step=row_step,
                                   sky_rows=self._sky_rows, beams=self._beams)
-            wp.launch(shade_kernel, dim=(rows, self.width),
+            wp.launch(shade_kernel, dim=(rows, (self.width + self.lanes - 1) // self.lanes),
                       inputs=[cam, sp, sh, self.sky, self.sky_table,
                               self._pyramid.data,
                               self._pyramid.offsets, self._variance[0], objs.array,
                               objs.count, self._hits, self._object_hits, self._sky_rows,
-                              row0, row_step, s, self._accum, self._out, self._no_list, 0],
+                              row0, row_step, s, self._accum, self._out, self._no_list, 0,
+                              self.lanes],
                       device=dev)
             self._shade_passes(cam, sp, sh, fields, s, (row0, rows, row_step), None)
 
@@ -1041,11 +1076,12 @@ class Renderer:
                                self._hits, self._object_hits, self._steps, 0, 0, s,
                                device=dev, lanes=self.lanes, sky_rows=self._sky_rows,
                                beams=self._beams, group_list=groups)
-            wp.launch(shade_kernel, dim=(groups.shape[0], self.lanes),
+            wp.launch(shade_kernel, dim=(groups.shape[0], 1),
                       inputs=[cam, sp, sh, self.sky, self.sky_table, self._pyramid.data,
                               self._pyramid.offsets, self._variance[0], objs.array,
                               objs.count, self._hits, self._object_hits, self._sky_rows,
-                              0, 1, s, self._accum, self._out, groups, self.lanes],
+                              0, 1, s, self._accum, self._out, groups, self.lanes,
+                              self.lanes],
                       device=dev)
             self._shade_passes(cam, sp, sh, fields, s, None, groups)
 
