@@ -312,18 +312,21 @@ def test_seabed_blend_limits():
 
 # ----------------------------------------------------------------------------- Monte Carlo
 
-def _mc_upwelling(a, b, f_mol, g, mu_sun, bins, photons, seed):
+def _mc_upwelling(a, b, f_mol, g, mu_sun, bins, photons, seed, azimuth_bins=None):
     """An independent Monte Carlo of the semi-infinite medium under a flat surface:
     L_u(0-) / E_d(0-) [1/sr] averaged over upward cosine bins, the sun's beam entering at
     cosine ``mu_sun``. Scattering: the molecular 1 + 0.835 cos^2 phase (by rejection) with
     probability ``f_mol``, else Henyey-Greenstein g; absorption as weight; light reaching
-    the surface from below is tallied, then its Fresnel part reflected back down."""
+    the surface from below is tallied, then its Fresnel part reflected back down.
+    ``azimuth_bins`` [rad] in [0, pi]: also bin by the azimuth from the anti-solar
+    direction (0: light going back toward the sun), (cosine bins, azimuth bins)."""
     rng = np.random.default_rng(seed)
     c = a + b
     d = np.tile([math.sqrt(1.0 - mu_sun**2), 0.0, mu_sun], (photons, 1))  # z down
     z = np.zeros(photons)
     w = np.ones(photons)
-    tally = np.zeros(len(bins) - 1)
+    phi_bins = np.array([0.0, math.pi]) if azimuth_bins is None else np.asarray(azimuth_bins)
+    tally = np.zeros((len(bins) - 1, len(phi_bins) - 1))
     from oceanwarp.render import brdf
 
     while True:
@@ -334,7 +337,8 @@ def _mc_upwelling(a, b, f_mol, g, mu_sun, bins, photons, seed):
         up = zn < 0.0
         ku = k[up]
         mu = -d[ku, 2]
-        tally += np.histogram(mu, bins=bins, weights=w[ku])[0]
+        phi = np.abs(np.arctan2(d[ku, 1], -d[ku, 0]))
+        tally += np.histogram2d(mu, phi, bins=(bins, phi_bins), weights=w[ku])[0]
         # Leaving water: Fresnel from the inside (total internal reflection past 48.6 deg).
         sin_t = 1.333 * np.sqrt(1.0 - mu**2)
         f = np.where(sin_t >= 1.0, 1.0, brdf.fresnel_dielectric_np(
@@ -370,7 +374,10 @@ def _mc_upwelling(a, b, f_mol, g, mu_sun, bins, photons, seed):
         live = rng.uniform(size=photons) < 0.1
         w[low & live] *= 10.0
         w[low & ~live] = 0.0
-    return tally / photons / (math.pi * (bins[1:] ** 2 - bins[:-1] ** 2))
+    # Radiance: the flux per cosine-weighted solid angle, 2 dphi (mu1^2 - mu0^2) / 2.
+    sr = np.outer(0.5 * (bins[1:] ** 2 - bins[:-1] ** 2), 2.0 * np.diff(phi_bins))
+    out = tally / photons / sr
+    return out[:, 0] if azimuth_bins is None else out
 
 
 @pytest.mark.parametrize("chl", [0.05, 1.0])
@@ -445,3 +452,49 @@ def test_henyey_greenstein_azimuth_mean_matches_quadrature(g):
     sphere = 2.0 * math.pi * np.trapezoid(
         optics.henyey_greenstein_azimuth_mean_wp(g, 0.8, -mu_v), mu_v)
     assert sphere == pytest.approx(1.0, rel=1e-3)
+
+
+@pytest.mark.parametrize("chl", [0.05, pytest.param(1.0, marks=pytest.mark.slow)])
+def test_body_azimuth_structure_against_monte_carlo(chl):
+    # `renderer._body`'s azimuth structure (single scattering of both phase functions,
+    # `optics.body_azimuth_amplitudes`) against the independent Monte Carlo of the same
+    # medium, binned by azimuth: the refracted sun 32 degrees from the nadir (sun 45 degrees
+    # up), the refracted views 0.8-0.9, the wedges within 45 degrees of the anti-solar
+    # direction and of the forward one, each over the bin's azimuthal mean, less 1 (the
+    # model's over its own mean, so that the mean's fit does not enter). 1.2 M photons (4
+    # seeds); the MC's noise is 0.02-0.05 of the mean (heavy-tailed, seed to seed at 400k).
+    # Chl 0.05, where single scattering carries the structure: model - MC within 0.016
+    # (G, B; anti-solar +0.11 / +0.09), held to 0.03. Chl 1: the model has the MC's sign and
+    # 28-55 % of its size (green -0.058 / +0.079 against -0.106 / +0.153, anti / forward;
+    # what multiple scattering adds is not modelled), held to 25-110 %. Without the
+    # particles' term (the molecular one with c = a + b, as before) Chl 1 came out the wrong
+    # way round (green +0.008 / -0.007). About 20 s for Chl 0.05, 40-60 s for Chl 1 (slow).
+    from scipy.integrate import quad
+
+    m = optics.water_medium(Water(chlorophyll=chl))
+    mu_s, mu_v = math.sqrt(1.0 - 0.5 / 1.333**2), 0.85
+    bins, wedges = np.array([0.8, 0.9]), np.radians([0.0, 45.0, 135.0, 180.0])
+    mol, part = optics.body_azimuth_amplitudes(m)
+    sin_sv = math.sqrt((1.0 - mu_s**2) * (1.0 - mu_v**2))
+
+    def cos_psi(phi):  # phi from the anti-solar direction
+        return -mu_s * mu_v - sin_sv * math.cos(phi)
+
+    def departure(f, lo, hi):  # a function's wedge mean less its azimuthal mean
+        return quad(f, lo, hi)[0] / (hi - lo) - quad(f, 0.0, math.pi)[0] / math.pi
+
+    for c in (1, 2):
+        mc = sum(_mc_upwelling(m.absorption[c], m.scattering[c], m.molecular_fraction[c],
+                               m.particle_g[c], mu_s, bins, 300_000, 20 + s, wedges)[0]
+                 for s in range(4))
+        mc_mean = np.dot(mc, np.diff(wedges)) / math.pi
+        mean = m.body_rrs[c] * optics.body_gain(m, mu_s)[c] * (mu_s + 1.0) / (mu_s + mu_v)
+        g = m.particle_g[c]
+        for i, (lo, hi) in ((0, wedges[:2]), (2, wedges[2:])):
+            dev = (mol[c] * departure(lambda p: cos_psi(p) ** 2, lo, hi)
+                   + part[c] * departure(lambda p, g=g: _hg(g, cos_psi(p)), lo, hi))
+            model, measured = dev / ((mu_s + mu_v) * mean), mc[i] / mc_mean - 1.0
+            if chl < 0.5:
+                assert model == pytest.approx(measured, abs=0.03), (c, i, model, measured)
+            else:
+                assert 0.25 < model / measured < 1.1, (c, i, model, measured)

@@ -708,8 +708,11 @@ def water_body_rrs_rgb(water_cfg) -> np.ndarray:
 # Legendre moment l by the phase function's, g^l for HG and 2k / (5 (3 + k)) for p_w's
 # l = 2: its extinction is c_2 = a + b_w (1 - 2k / (5 (3 + k))) + b_p (1 - g^2) (between
 # a + b_b and c: 0.097 /m against 0.070 and 0.55 for Chl 1's green). Against the
-# independent Monte Carlo (400k photons, Chl 1 green, refracted sun and view 32 degrees
-# from the nadir) the anti-solar azimuth structure is -7 % of the mean; this gives -6 %.
+# independent Monte Carlo of the same medium (tests/test_water_optics.py, refracted sun
+# and views 32 degrees from the nadir, 45 degree wedges) this is the structure of clear
+# water (Chl 0.05: within 0.016 of the mean) and 28-55 % of Chl 1's, with its sign (green
+# -0.058 against -0.106 toward the anti-solar point): multiple scattering's share, which
+# grows with b_p / (a + b_b) (0.7 for Chl 0.05, 7 for Chl 1), is not modelled.
 #
 # HG's azimuthal mean is closed-form. With cos psi = -mu_s mu_v + sin_s sin_v cos phi,
 # p_HG = (1 - g^2) / (4 pi (A - B cos phi)^(3/2)), A = 1 + g^2 + 2 g mu_s mu_v,
