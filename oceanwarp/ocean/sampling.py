@@ -182,38 +182,58 @@ def sample_pyramid(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32)
     return s
 
 
+PYRAMID_CHUNK_CUDA = 1
+"""Texels of a row per thread of the pyramid kernels on CUDA (one: a GPU wants threads);
+on the CPU a thread takes a whole row, so a Warp thread's own cost (unravelling a 3-d
+index by integer divisions) is paid per row, not per texel (the level-0 copy of 3 x 256^2
+texels took 2.9 ms per frame one texel per thread)."""
+
+
+def _pyramid_chunk(device, n: int) -> int:
+    """Texels of a row per thread of the pyramid kernels on ``device`` for rows of n."""
+    return PYRAMID_CHUNK_CUDA if wp.get_device(device).is_cuda else max(int(n), 1)
+
+
 @wp.kernel
 def _pyramid_base(fields: wp.array3d(dtype=vec8), foam: wp.array3d(dtype=float),
-                  data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32), levels: int):
-    c, j, i = wp.tid()
+                  data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32), levels: int,
+                  chunk: int):
+    """Level 0: the frame's texels with foam in ``P_FOAM`` and Dz zeroed, ``chunk``
+    texels of row j per thread (c, j, k)."""
+    c, j, k = wp.tid()
     n = fields.shape[1]
-    s = fields[c, j, i]
-    s[P_FOAM] = foam[c, j, i]
-    s[F_DZ] = 0.0
-    data[offsets[c * levels] + j * n + i] = s
+    row = offsets[c * levels] + j * n
+    for i in range(k * chunk, wp.min((k + 1) * chunk, n)):
+        s = fields[c, j, i]
+        s[P_FOAM] = foam[c, j, i]
+        s[F_DZ] = 0.0
+        data[row + i] = s
 
 
 @wp.kernel
 def _pyramid_reduce(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32), n: int,
-                    levels: int, level: int):
-    """Level ``level`` from ``level - 1`` with the separable [1 2 1] / 4 tent, wrapped.
+                    levels: int, level: int, chunk: int):
+    """Level ``level`` from ``level - 1`` with the separable [1 2 1] / 4 tent, wrapped
+    (``chunk`` texels of row j per thread (c, j, k)).
 
     Texel i of a level sits at the position of texel 2 i of the level below, so every
     level keeps the corner-aligned texel positions x = i L / n_level.
     """
-    c, j, i = wp.tid()
+    c, j, k = wp.tid()
     src_n = n >> (level - 1)
     dst_n = n >> level
     src = offsets[c * levels + level - 1]
+    dst = offsets[c * levels + level] + j * dst_n
     mask = src_n - 1
-    acc = vec8()
-    for dj in range(-1, 2):
-        wj = 0.5 - 0.25 * float(wp.abs(dj))
-        row = ((2 * j + dj) & mask) * src_n
-        for di in range(-1, 2):
-            wi = 0.5 - 0.25 * float(wp.abs(di))
-            acc = acc + (wj * wi) * data[src + row + ((2 * i + di) & mask)]
-    data[offsets[c * levels + level] + j * dst_n + i] = acc
+    for i in range(k * chunk, wp.min((k + 1) * chunk, dst_n)):
+        acc = vec8()
+        for dj in range(-1, 2):
+            wj = 0.5 - 0.25 * float(wp.abs(dj))
+            row = ((2 * j + dj) & mask) * src_n
+            for di in range(-1, 2):
+                wi = 0.5 - 0.25 * float(wp.abs(di))
+                acc = acc + (wj * wi) * data[src + row + ((2 * i + di) & mask)]
+        data[dst + i] = acc
 
 
 class FieldPyramid:
@@ -251,13 +271,15 @@ class FieldPyramid:
                 f"frame has {c} cascades of {n}^2, pyramid was built for "
                 f"{self.cascades} of {self.n}^2"
             )
-        wp.launch(_pyramid_base, dim=(c, n, n),
-                  inputs=[frame.fields, frame.foam, self.data, self.offsets, self.levels],
-                  device=self.device)
+        chunk = _pyramid_chunk(self.device, n)
+        wp.launch(_pyramid_base, dim=(c, n, (n + chunk - 1) // chunk),
+                  inputs=[frame.fields, frame.foam, self.data, self.offsets, self.levels,
+                          chunk], device=self.device)
         for level in range(1, self.levels):
             m = self.n >> level
-            wp.launch(_pyramid_reduce, dim=(c, m, m),
-                      inputs=[self.data, self.offsets, self.n, self.levels, level],
+            chunk = _pyramid_chunk(self.device, m)
+            wp.launch(_pyramid_reduce, dim=(c, m, (m + chunk - 1) // chunk),
+                      inputs=[self.data, self.offsets, self.n, self.levels, level, chunk],
                       device=self.device)
 
 

@@ -90,25 +90,31 @@ def cascade_row_extremes(fields: wp.array3d(dtype=Vec8), patches: wp.vec4, chunk
     c, j, k = wp.tid()
     n = fields.shape[2]
     texel = patches[c] / float(n)
-    jn = (j + 1) % n
+    jn = wp.where(j + 1 < n, j + 1, 0)
     lo = wp.float32(1.0e30)
     hi = wp.float32(-1.0e30)
     s2 = wp.float32(0.0)
     kappa = wp.float32(0.0)
-    for i in range(k * chunk, wp.min((k + 1) * chunk, n)):
-        s = fields[c, j, i]
+    i0 = k * chunk
+    s = fields[c, j, i0]
+    g = world_gradient(s)
+    for i in range(i0, wp.min((k + 1) * chunk, n)):
         lo = wp.min(lo, s[F_H])
         hi = wp.max(hi, s[F_H])
         s2 += squared_slope(s)
-        g = world_gradient(s)
-        sx = fields[c, j, (i + 1) % n]
+        # The next texel along the row (the patch wraps) is the next iteration's own: its
+        # sample and gradient are carried over instead of read and computed again.
+        sx = fields[c, j, wp.where(i + 1 < n, i + 1, 0)]
+        gx = world_gradient(sx)
         sz = fields[c, jn, i]
         # World distance to the neighbours' displaced positions (the patch wraps).
         lx = wp.length(wp.vec2(texel + sx[F_DX] - s[F_DX], sx[F_DZ] - s[F_DZ]))
         lz = wp.length(wp.vec2(sz[F_DX] - s[F_DX], texel + sz[F_DZ] - s[F_DZ]))
-        kx = wp.length(world_gradient(sx) - g) / wp.max(lx, 1.0e-6)
+        kx = wp.length(gx - g) / wp.max(lx, 1.0e-6)
         kz = wp.length(world_gradient(sz) - g) / wp.max(lz, 1.0e-6)
         kappa = wp.max(kappa, wp.max(kx, kz))
+        s = sx
+        g = gx
     # The chunks of a row meet in its output row (min and max are exact in any order).
     row = c * n + j
     wp.atomic_min(out, row, 0, lo)
@@ -139,27 +145,30 @@ def level_residual_curvature(data: wp.array(dtype=Vec8), offsets: wp.array(dtype
     lv, j, k = wp.tid()
     texel0 = patch / float(n)
     e = wp.float32(0.0)
-    if j % 2 == 0:
+    if (j & 1) == 0:
         span = (n + chunks - 1) // chunks
-        for i in range(k * span, wp.min((k + 1) * span, n)):
-            if i % 2 == 0:
-                h0 = data[offsets[0] + j * n + i][F_H]
-                hl = sample_pyramid(data, offsets, n, levels, 0, patch, float(i) * texel0,
-                                    float(j) * texel0, float(lv))[F_H]
-                e = wp.max(e, wp.abs(h0 - hl))
+        i0 = k * span
+        for i in range(i0 + (i0 & 1), wp.min((k + 1) * span, n), 2):  # the even texels
+            h0 = data[offsets[0] + j * n + i][F_H]
+            hl = sample_pyramid(data, offsets, n, levels, 0, patch, float(i) * texel0,
+                                float(j) * texel0, float(lv))[F_H]
+            e = wp.max(e, wp.abs(h0 - hl))
     kappa = wp.float32(0.0)
     nl = n >> lv
-    if j < nl:
+    if j < nl and k * ((nl + chunks - 1) // chunks) < nl:
         base = offsets[lv]
         texel = patch / float(nl)
-        jn = (j + 1) % nl
+        jn = wp.where(j + 1 < nl, j + 1, 0)
         span_l = (nl + chunks - 1) // chunks
-        for i in range(k * span_l, wp.min((k + 1) * span_l, nl)):
-            s = data[base + j * nl + i]
-            g = world_gradient(s)
-            kx = wp.length(world_gradient(data[base + j * nl + (i + 1) % nl]) - g)
+        i0 = k * span_l
+        g = world_gradient(data[base + j * nl + i0])
+        for i in range(i0, wp.min((k + 1) * span_l, nl)):
+            # The next texel's gradient is the next iteration's own (carried over).
+            gx = world_gradient(data[base + j * nl + wp.where(i + 1 < nl, i + 1, 0)])
+            kx = wp.length(gx - g)
             kz = wp.length(world_gradient(data[base + jn * nl + i]) - g)
             kappa = wp.max(kappa, wp.max(kx, kz) / texel)
+            g = gx
     wp.atomic_max(out, lv, j, 0, e)  # out starts at 0 and both are >= 0
     wp.atomic_max(out, lv, j, 1, kappa)
 
