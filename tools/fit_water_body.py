@@ -7,7 +7,10 @@ scattering body of 2e-4 /sr, is left out) and refracted sun cosines 1, 0.9, 0.8,
 independent Monte Carlo of tests/test_water_optics.py (`_mc_upwelling`) gives L_u(0-) /
 E_d(0-) over the refracted views 0.7-0.85 and 0.85-1; their mean over Gordon's rrs times
 (mu_s + 1) / (mu_s + mu_v) is fitted as (A0 + A1 s) (1 + (B0 + B1 (1 - s)) (1 - mu_s)), s
-the molecular share of b_b, by least squares (A at mu_s = 1, then B).
+the molecular share of b_b, by least squares (A at mu_s = 1, then B). The Monte Carlo
+is tallied over all azimuths: the body's azimuth structure (`optics.body_azimuth_amplitudes`,
+single scattering's departure from its azimuthal mean) averages to zero there and does
+not enter the fit.
 
     .venv/bin/python tools/fit_water_body.py [photons]    # 300000: about 3 min on 2 cores
 

@@ -208,7 +208,8 @@ class ShadeParams:
     """b_w / c_2 x 3 k / (4 pi (3 + k)) per channel: the molecular single scattering's phase
     amplitude over its extinction [1/sr] (`optics.body_azimuth_amplitudes`)."""
     body_particle: wp.vec3
-    """b_p / (a + b_b) per channel: the particles' share of it [1] (`_body`'s azimuth term)."""
+    """b_p / (a + b_b) per channel: the particles' scattering over Gordon's (1973) quasi-
+    single-scattering extinction [1] (`_body`'s azimuth term)."""
     body_particle_g: wp.vec3
     """Henyey-Greenstein asymmetry of the particles per channel [1]."""
     scatter: wp.vec3
