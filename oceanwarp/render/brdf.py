@@ -116,6 +116,10 @@ def roughness_with_slope_variance(alpha: float, sigma2: float) -> float:
 SLOPE_VAR_MIN = wp.constant(1.0e-12)
 """Floor on a slope variance (a mirror has 0): keeps the Gaussian finite [1]."""
 SQRT_PI = wp.constant(1.7724538509055159)
+SLOPE_EXPONENT_MAX = wp.constant(80.0)
+"""Mahalanobis distance squared of a slope beyond which a Gaussian lobe reflects nothing
+[1]: exp(-40) = 4e-18 of its peak, so the glint's Smith and Fresnel terms are skipped
+there (most of a frame)."""
 
 
 @wp.func
@@ -175,12 +179,21 @@ def slope_frame(n: wp.vec3):
 def gaussian_slope_pdf(zx: float, zz: float, slope_cov: wp.vec3) -> float:
     """Bivariate normal density of the slopes (zx, zz) with covariance
     (var_xx, var_zz, cov_xz) [1]: Cox and Munk's first-order glitter statistics."""
+    q, det = gaussian_slope_exponent(zx, zz, slope_cov)
+    return wp.exp(-0.5 * q) / (2.0 * wp.pi * wp.sqrt(det))
+
+
+@wp.func
+def gaussian_slope_exponent(zx: float, zz: float, slope_cov: wp.vec3):
+    """(q, det): the squared Mahalanobis distance s^T Sigma^-1 s of the slopes (zx, zz)
+    and det Sigma, Sigma = (var_xx, var_zz, cov_xz) (`gaussian_slope_pdf` is
+    exp(-q / 2) / (2 pi sqrt(det)))."""
     vxx = wp.max(slope_cov[0], SLOPE_VAR_MIN)
     vzz = wp.max(slope_cov[1], SLOPE_VAR_MIN)
     cxz = slope_cov[2]
     det = wp.max(vxx * vzz - cxz * cxz, SLOPE_VAR_MIN * SLOPE_VAR_MIN)
     q = (vzz * zx * zx - 2.0 * cxz * zx * zz + vxx * zz * zz) / det
-    return wp.exp(-0.5 * q) / (2.0 * wp.pi * wp.sqrt(det))
+    return q, det
 
 
 @wp.func
@@ -291,9 +304,15 @@ def slope_space_beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov:
     if hl <= 0.0:
         return 0.0
     h = h / hl
-    d = beckmann_d_slope_space(h, n, slope_cov)
-    if d <= 0.0:
+    if h[1] <= 0.0 or n[1] <= 0.0:
         return 0.0
+    zx = n[0] / n[1] - h[0] / h[1]
+    zz = n[2] / n[1] - h[2] / h[1]
+    q, det = gaussian_slope_exponent(zx, zz, slope_cov)
+    if q > SLOPE_EXPONENT_MAX:  # far off the glint (most pixels): nothing to reflect
+        return 0.0
+    c2 = h[1] * h[1]
+    d = n[1] * wp.exp(-0.5 * q) / (2.0 * wp.pi * wp.sqrt(det) * c2 * c2)
     tx, tz = slope_frame(n)
     g = 1.0 / (1.0 + beckmann_lambda_aniso(to_slope_frame(v, n, tx, tz), slope_cov)
                + beckmann_lambda_aniso(to_slope_frame(l, n, tx, tz), slope_cov))
