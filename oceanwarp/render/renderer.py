@@ -255,7 +255,7 @@ class ShadeParams:
 # ----------------------------------------------------------------------------- device
 
 
-@wp.func
+@wp.func(inline=True)
 def sky_view(table: wp.array2d(dtype=wp.vec3), sp_sky: sky.SkyParams, cos_sun: float,
              d: wp.vec3):
     """What a primary ray that leaves the scene sees: the sky and the sun disk."""
@@ -400,7 +400,7 @@ def _face(n: wp.vec3, v: wp.vec3):
     return n
 
 
-@wp.func
+@wp.func(inline=True)
 def _fog(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), color: wp.vec3, d: wp.vec3,
          t: float):
     """Aerial perspective: ``color`` seen through t metres of air along d, from the sky
