@@ -45,11 +45,16 @@ MIN_PIXELS = 12
 TOLERANCE = 0.10
 """#14: every region's mean within 10 % of the reference."""
 SPP = 16
-"""Reference paths per pixel in the test (region means move by < 1 % from 16 to 64)."""
+"""Reference paths per pixel in the test (region means move by < 1 % from 16 to 64 where
+the sun is not reached by inter-reflections; where it is, up to 12 %: see BORDERLINE)."""
 KNOWN = {
     # (case, region): fast / reference measured at 16 spp (CPU), and why it is not met.
     ("into_sun", "glint_halo"): "0.87: the filtered normal + unresolved lobe (GLINT_GAP)",
-    ("storm_low_sun", "foreground"): "1.18 (25 pixels)",
+    ("storm_low_sun", "foreground"): "1.18 (25 pixels; 1.24 against 80 reference paths): the "
+                                     "2.5-3 sigma skirt of the glint, 99 % reflected hazy-sky "
+                                     "aureole; the fast reflection equals the unblocked first "
+                                     "reflection of the frame's exact normals (1.02), the "
+                                     "reference keeps ~0.82 of that (BORDERLINE's docstring)",
 }
 """Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
 HORIZON_GAP = """Diagnosis of the far sea (across, high sun; row 25 of 96 x 54, 800 m, view 0.4 deg
@@ -88,13 +93,36 @@ disk, the choppy surface's slope statistics (Gaussian within 4 % of the mass per
 It grows with the lobe's share: render.normal_filter 0.5 / 1 / 2 gives 0.95 / 0.93 / 0.89.
 What of the filtered-normal + lobe model spreads the halo is not found yet."""
 BORDERLINE = {
-    ("into_sun", "horizon"): "0.91 (0.94 before the horizon footprints kept to their pixel, "
-                             "HORIZON_GAP)",
-    ("across_high_sun", "foreground"): "0.89-0.90 (0.93-0.94 before the blocking table)",
-    ("away_low_sun", "foreground"): "0.90-0.91 (0.95 before the blocking table)",
-    ("storm_low_sun", "mid_sea"): "0.90-0.92",
+    ("into_sun", "horizon"): "0.91; 1.03 against 64 other paths, 1.00 against 80: the "
+                             "reference's noise at 16 spp",
+    ("across_high_sun", "foreground"): "0.90; 0.96 against 64 other paths, 0.95 against 80",
+    ("away_low_sun", "foreground"): "0.91; 0.93 against 64 other paths and against 80",
+    ("storm_low_sun", "mid_sea"): "0.92; 0.92 against 80 paths (1.01 before the blocking "
+                                  "table)",
 }
-"""Regions measured at the 10 % edge (over runs and sample counts)."""
+"""Regions measured at the 10 % edge. The test's reference (seed 3, 16 paths a pixel) is
+noisy where the sun is reached through inter-reflections or the body: single pixels read
+10-50x the region's median (across, foreground: the top 1 % of pixels hold 9 % of the
+mean), so seeds 1, 2, 3, 4 at 16 spp read the across foreground 0.97, 0.98, 0.90, 0.99
+and seed 11 at 64 spp 0.96; the numbers "against 80" pool seed 3 (16) and seed 11 (64).
+
+Where the sky reflection goes (brute force on the frame, 8 x 8 sub-rays a pixel hitting
+the fast path's march surface, each reflecting the sky about its exact normal through the
+lobe above the grid, no blocking = 1): across, the reference's reflection (its total less
+the fast body and sun, which agree) is 0.68 / 0.76 / 0.85 / 0.82 of it in the horizon / mid sea /
+foreground / body, the fast path 0.70 / 0.75 / 0.79 / 0.86; storm 0.65 / 0.85 / 0.82 / 0.89
+against 0.67 / 0.79 / 1.02 / 0.95. So the real surface does take 15-35 % of the reflected
+sky at every distance (blocking by the next waves and inter-reflection), and the fast
+path's filtered normal + lobe alone darkens it by about as much in the foreground (the
+field pyramid keeps less slope variance than the spectrum's cut assigns to the lobe,
+GLINT_GAP); the blocking table's u^2 weight (`blocking`) then takes 4-6 % too much there
+and in the storm's mid sea, and too little in the storm's foreground. A table over both
+the view and the share u, measuring what the shading gives at each footprint on the same
+transects (the filtered normals of the field pyramid and the lobe of the slopes above the
+cut), was built and measured: it made mid sea, foreground and body 1.05-1.10 in every
+case (the transects' model of the shading reads ~8 % below the renderer's own shading of
+this frame's foreground, a few waves seen up close, not the transects' statistics), so
+the u^2 weight stays."""
 
 
 def case_config(name: str):

@@ -39,6 +39,14 @@ not linear in that share, so it is left out (not understood).
 the slope variance that the footprint leaves to the lobe (1 far away, where the lobe
 stands for the resolved waves; 0 near, where the shading normal holds them). The table
 is over mu = v.y, uniform in sqrt(mu / `MU_MAX`) (`BLOCK_ENTRIES`), clamped beyond.
+The u^2 weight is measured, not derived: a table over mu and u of the same mean over what
+the shading gives at each footprint on the transects (the field pyramid's filtered
+normals, the lobe of the slopes above the cut; lean unclipped) made mid sea, foreground
+and body 1.05-1.10 of the reference in every view of tests/test_fast_vs_reference.py,
+and with u^2 the foreground reads 0.93-0.96 (across, away) and the storm's mid sea 0.92
+(against 80 reference paths; BORDERLINE there says what a brute force on the frame
+showed). The across view's far sea at 1.12 was the horizon footprints, not this table
+(`camera.horizon_split_in_pixel`).
 tests/test_blocking.py holds `blocked_fraction` to a brute-force ray cast on a sinusoid.
 """
 
@@ -60,8 +68,14 @@ MU_MIN = 0.004
 TRANSECTS = 16
 """Transects of the surface (spread across the view azimuth)."""
 SPACING = 0.05
-"""Sample spacing of the measured part of a transect [m] (finer than the finest waves
-that block: the 7.5 m cascade's texel is 3 cm)."""
+"""Sample spacing of the measured part of a transect [m]. Coarser than the finest texel
+(3 cm in the default sea), so the samples miss which ripples face the eye: against eye
+rays cast on the same lines of the default sea (their first hits, exact normals, the
+reflected rays marched in 3-D) the transects block 0.137 / 0.127 of the mirror rays at
+2 / 5 deg views where the ray cast blocks 0.083 / 0.080 (0.095 / 0.087 judged in the
+line's plane; 1 cm samples give 0.098 / 0.097). At 1 cm the region means of
+tests/test_fast_vs_reference.py move by at most 0.01 and the build takes 1.7 s instead
+of 0.3 s on two shared cores, so it stays at 5 cm."""
 MEASURE = 60.0
 """Length of each transect's measured part [m]."""
 REACH = 30.0
