@@ -112,11 +112,15 @@ lobe above the grid, no blocking = 1): across, the reference's reflection (its t
 the fast body and sun, which agree) is 0.68 / 0.76 / 0.85 / 0.82 of it in the horizon / mid sea /
 foreground / body, the fast path 0.70 / 0.75 / 0.79 / 0.86; storm 0.65 / 0.85 / 0.82 / 0.89
 against 0.67 / 0.79 / 1.02 / 0.95. So the real surface does take 15-35 % of the reflected
-sky at every distance (blocking by the next waves and inter-reflection), and the fast
-path's filtered normal + lobe alone darkens it by about as much in the foreground (the
+sky at every distance (blocking by the next waves and inter-reflection). Without the
+blocking table's factor the fast path reads 0.97 / 0.86 / 0.83 / 0.88 (across) and
+1.33 / 0.87 / 1.03 / 0.96 (storm) of the same brute force: its filtered normal + lobe
+alone darkens the mid and near sea by about what the real surface's blocking takes (the
 field pyramid keeps less slope variance than the spectrum's cut assigns to the lobe,
-GLINT_GAP); the blocking table's u^2 weight (`blocking`) then takes 4-6 % too much there
-and in the storm's mid sea, and too little in the storm's foreground. A table over both
+GLINT_GAP), and the table's factor (0.86 / 0.95 across, 0.90 / 0.99 storm) then takes
+4-7 % too much in the across / away foreground and the storm's mid sea; in the storm's
+foreground the lobe spreads the aureole's reflection into the glint's skirt instead
+(1.03 where the real surface keeps 0.82). A table over both
 the view and the share u, measuring what the shading gives at each footprint on the same
 transects (the filtered normals of the field pyramid and the lobe of the slopes above the
 cut), was built and measured: it made mid sea, foreground and body 1.05-1.10 in every
