@@ -60,26 +60,33 @@ def tonemapped_luminance(c: wp.vec3, exposure: float):
     return wp.sqrt(y / (1.0 + y))
 
 
+CPU_SPAN = 16
+"""Pixels of a row per thread of the per-pixel kernels here on the CPU (one on CUDA): a
+Warp thread's own cost (unravelling its index by integer divisions) is paid once per
+span; the Laplacian's launch over 320 x 180 measured 1.0 ms one pixel per thread."""
+
+
+def span_for(device) -> int:
+    """Pixels of a row per thread of this module's per-pixel kernels on ``device``."""
+    return 1 if wp.get_device(device).is_cuda else CPU_SPAN
+
+
 @wp.kernel
 def tonemapped_luminance_kernel(image: wp.array2d(dtype=wp.vec3), exposure: float,
-                                row0: int, row_step: int, tone: wp.array2d(dtype=float)):
-    """`tonemapped_luminance` of rows row0 + i row_step of ``image``."""
-    i, col = wp.tid()
+                                row0: int, row_step: int, span: int,
+                                tone: wp.array2d(dtype=float)):
+    """`tonemapped_luminance` of rows row0 + i row_step of ``image``, ``span`` pixels of a
+    row per thread (i, j)."""
+    i, j = wp.tid()
     row = row0 + i * row_step
-    tone[row, col] = tonemapped_luminance(image[row, col], exposure)
+    for col in range(j * span, wp.min(j * span + span, image.shape[1])):
+        tone[row, col] = tonemapped_luminance(image[row, col], exposure)
 
 
-@wp.kernel
-def neighbour_laplacian_kernel(tone: wp.array2d(dtype=float),
-                               object_hits: wp.array2d(dtype=wp.vec2), object_count: int,
-                               threshold: float, row0: int, row_step: int,
-                               flags: wp.array2d(dtype=wp.int32)):
-    """1 where a pixel's tone differs from the mean of its 8 neighbours by more than
-    ``threshold`` -- the discrete Laplacian, the error of a centre sample of a smooth
-    image; past the image's border the opposite neighbour is mirrored through the pixel --
-    or where a neighbour sees another object, else 0 (rows row0 + i row_step)."""
-    i, col = wp.tid()
-    row = row0 + i * row_step
+@wp.func
+def laplacian_flag(tone: wp.array2d(dtype=float), object_hits: wp.array2d(dtype=wp.vec2),
+                   object_count: int, threshold: float, row: int, col: int):
+    """`neighbour_laplacian_kernel`'s flag of pixel (col, row)."""
     h = tone.shape[0]
     w = tone.shape[1]
     v = tone[row, col]
@@ -106,7 +113,24 @@ def neighbour_laplacian_kernel(tone: wp.array2d(dtype=float),
                     total += 2.0 * v - tone[ro, co]
     if wp.abs(total * 0.125 - v) > threshold:
         flag = 1
-    flags[row, col] = flag
+    return flag
+
+
+@wp.kernel
+def neighbour_laplacian_kernel(tone: wp.array2d(dtype=float),
+                               object_hits: wp.array2d(dtype=wp.vec2), object_count: int,
+                               threshold: float, row0: int, row_step: int, span: int,
+                               flags: wp.array2d(dtype=wp.int32)):
+    """1 where a pixel's tone differs from the mean of its 8 neighbours by more than
+    ``threshold`` -- the discrete Laplacian, the error of a centre sample of a smooth
+    image; past the image's border the opposite neighbour is mirrored through the pixel --
+    or where a neighbour sees another object, else 0 (rows row0 + i row_step, ``span``
+    pixels of a row per thread (i, j))."""
+    i, j = wp.tid()
+    row = row0 + i * row_step
+    w = tone.shape[1]
+    for col in range(j * span, wp.min(j * span + span, w)):
+        flags[row, col] = laplacian_flag(tone, object_hits, object_count, threshold, row, col)
 
 
 @wp.kernel
@@ -130,8 +154,9 @@ def tonemapped_luminance_rows(image: wp.array, exposure: float, tone: wp.array, 
                               rows: int, row_step: int, *, device) -> None:
     """`tonemapped_luminance_kernel` over rows row0 + i row_step, i < rows."""
     if rows > 0:
-        wp.launch(tonemapped_luminance_kernel, dim=(rows, image.shape[1]),
-                  inputs=[image, float(exposure), int(row0), int(row_step), tone],
+        span = span_for(device)
+        wp.launch(tonemapped_luminance_kernel, dim=(rows, (image.shape[1] + span - 1) // span),
+                  inputs=[image, float(exposure), int(row0), int(row_step), span, tone],
                   device=device)
 
 
@@ -140,9 +165,10 @@ def neighbour_laplacian_rows(tone: wp.array, object_hits: wp.array, object_count
                              row_step: int, *, device) -> None:
     """`neighbour_laplacian_kernel` over rows row0 + i row_step, i < rows."""
     if rows > 0:
-        wp.launch(neighbour_laplacian_kernel, dim=(rows, tone.shape[1]),
+        span = span_for(device)
+        wp.launch(neighbour_laplacian_kernel, dim=(rows, (tone.shape[1] + span - 1) // span),
                   inputs=[tone, object_hits, int(object_count), float(threshold), int(row0),
-                          int(row_step), flags], device=device)
+                          int(row_step), span, flags], device=device)
 
 
 def flagged_groups_rows(flags: wp.array, lanes: int, groups: wp.array, row0: int, rows: int,
