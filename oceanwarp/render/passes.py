@@ -65,7 +65,6 @@ from oceanwarp.render.renderer import (
     Renderer,
     ShadeParams,
     _body,
-    _deep_color_below,
     _face,
     _filtered_surface,
     _ipow,
@@ -78,6 +77,8 @@ from oceanwarp.render.renderer import (
     horizon_far_sea,
     shade_object,
     sky_view,
+    water_below_terms,
+    water_view_below,
 )
 from oceanwarp.schema import Config, RenderPass
 
@@ -240,27 +241,6 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
 
 
 @wp.func
-def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
-                      sp_sky: sky.SkyParams, data: wp.array(dtype=vec8),
-                      offsets: wp.array(dtype=wp.int32), x0: float, z0: float, d: wp.vec3,
-                      t: float, pixel_angle: float):
-    """`renderer.shade_water_below` split into (reflection, transmission, coverage, n)."""
-    v = -d
-    footprint = sh.normal_filter * t * pixel_angle / wp.sqrt(wp.max(wp.abs(d[1]), GRAZING_MIN))
-    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
-    n = -sample_normal(s)
-    n = _face(n, v)
-    deep = _deep_color_below(sh)
-    fresnel = brdf.fresnel_dielectric(-wp.dot(n, v), sh.ior)
-    refl = deep * fresnel
-    trans = wp.vec3(0.0)
-    wt, ok = brdf.refract(v, -n, sh.ior)
-    if ok and wt[1] > 0.0:
-        trans = sky_view(sky_table, sp_sky, sh.cos_sun_radius, wt) * (1.0 - fresnel)
-    return refl, trans, foam, n
-
-
-@wp.func
 def project_point(cam: camera.CameraParams, q: wp.vec3, at_infinity: int):
     """Continuous pixel (column, row, 1) of world point ``q``, or of direction ``q`` when
     ``at_infinity``; (0, 0, 0) behind the camera. Inverse of `camera.primary_ray`."""
@@ -389,7 +369,7 @@ def pass_kernel(
         if sh.side > 0.0:
             c_sky = sky_view(sky_table, sp_sky, sh.cos_sun_radius, d)
         else:
-            c_fog = _deep_color_below(sh)
+            _trn, c_fog = water_view_below(sh, o[1], d, -1.0)
     elif sh.side > 0.0:
         kind = int(KIND_WATER)
         c_spec, c_refl, c_trans, c_foam, coverage, n = water_terms(
@@ -398,7 +378,7 @@ def pass_kernel(
     else:
         kind = int(KIND_WATER)
         c_refl, c_trans, coverage, n = water_below_terms(
-            sh, sky_table, sp_sky, data, offsets, hit[1], hit[2], d, t, cam.pixel_angle)
+            sh, sky_table, data, offsets, hit[1], hit[2], d, t, cam.pixel_angle, o[1])
     tv = wp.where(split != 0, t_split, t)
     if solid:
         if sh.side > 0.0:
@@ -411,13 +391,13 @@ def pass_kernel(
                 c_obj = wp.cw_mul(c_obj, tr)
                 c_fog = haze
         else:
-            trv = _transmittance(sh.attenuation, t)
+            trv, path = water_view_below(sh, o[1], d, t)
             c_spec = wp.cw_mul(c_spec, trv)
             c_refl = wp.cw_mul(c_refl, trv)
             c_trans = wp.cw_mul(c_trans, trv)
             c_foam = wp.cw_mul(c_foam, trv)
             c_obj = wp.cw_mul(c_obj, trv)
-            c_fog = wp.cw_mul(_deep_color_below(sh), wp.vec3(1.0) - trv)
+            c_fog = path
     if split != 0:
         c_spec = c_spec * cover
         c_refl = c_refl * cover

@@ -127,7 +127,7 @@ from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, t
     sky_lookup,
     sky_table_direction,
 )
-from oceanwarp.render.optics import particle_azimuth_structure
+from oceanwarp.render.optics import henyey_greenstein, particle_azimuth_structure
 from oceanwarp.schema import Config
 from oceanwarp.util import parallel, warp_runtime
 
@@ -155,6 +155,15 @@ HORIZON_DIP_MIN = wp.constant(1.0e-7)
 """Floor on -d.y of the far sea seen in a footprint that straddles the horizon [1]."""
 HORIZON_FAR = wp.constant(1000.0)
 """... and its distance at most this many ``render.max_distance`` (fog has long hidden it)."""
+WATER_FAR = wp.constant(1.0e6)
+"""Length [m] of a view ray under water that meets nothing (optically infinite)."""
+WATER_TABLE_ZENITHS = 65
+"""Rows of the in-water single-scattering tables (`water_single_table`), uniform in the
+light direction's angle from the zenith over [0, pi]."""
+WATER_TABLE_AZIMUTHS = 33
+"""Columns, uniform in the azimuth from the refracted sun's over [0, pi]."""
+SIGMA_POINT = wp.constant(math.sqrt(3.0))
+"""Sigma points of the slope lobe seen from below: +-sqrt(3) deviations (`surface_below_terms`)."""
 
 
 @wp.struct
@@ -212,6 +221,35 @@ class ShadeParams:
     single-scattering extinction [1] (`_body`'s azimuth term)."""
     body_particle_g: wp.vec3
     """Henyey-Greenstein asymmetry of the particles per channel [1]."""
+    water_extinction: wp.vec3
+    """c = a + b of the water per channel [1/m]: what single scattering's light decays with
+    (`water_radiance`)."""
+    water_molecular: wp.vec3
+    """b_w: scattering by the water itself per channel [1/m] (`water_radiance`)."""
+    water_peak: wp.vec3
+    """g^2 b_p: the particles' scattering into their forward peak per channel [1/m]
+    (delta-Eddington's truncated part: `water_glow`)."""
+    water_peak_g: wp.vec3
+    """The particles' Henyey-Greenstein asymmetry g per channel [1] (`water_glow`)."""
+    water_beam: wp.vec3
+    """Irradiance normal to the beam of the sun refracted by the sea's slopes just below
+    the surface [E0] (`sun_light_in_water`)."""
+    water_beam_dir: wp.vec3
+    """Its mean propagation direction (down) [1]."""
+    water_particle: wp.vec3
+    """b_p: scattering by the particles per channel [1/m] (`water_radiance`)."""
+    molecular_k: float
+    """The k of the molecular phase function 1 + k cos^2 psi (Morel 1974) [1]."""
+    water_ms_sun: wp.vec3
+    """Isotropic multiple-scattering source of the refracted sun just below the surface per
+    unit E_0 (its irradiance on the horizontal under water) [1/(m sr)] (`water_radiance`)."""
+    water_ms_sky: wp.vec3
+    """... and of the sky, per unit sky irradiance on the horizontal above [1/(m sr)]."""
+    water_sun_single: wp.array2d(dtype=wp.vec3)
+    """Single scattering of the sun refracted by the sea's slopes just below the surface,
+    b sum p E_b [E0/(m sr)] (`sun_light_in_water`, `water_single_table`)."""
+    water_sky_single: wp.array2d(dtype=wp.vec3)
+    """... and of the refracted sky, b int p L dw (`sky_light_in_water`)."""
     scatter: wp.vec3
     k_crest: float
     k_view: float
@@ -386,9 +424,189 @@ def _deep_color(sh: ShadeParams, sun_cos: float):
 
 
 @wp.func
-def _deep_color_below(sh: ShadeParams):
-    """The deep body's radiance seen under water: n^2 `_deep_color` (radiance in water)."""
-    return _deep_color(sh, sh.sun_dir[1]) * (sh.ior * sh.ior)
+def _column_channel(j0: float, k: float, c: float, z: float, w_y: float, t: float):
+    """int_0^t j0 exp(-k (z + s w_y)) exp(-c s) ds: the light a source j0 exp(-k depth)
+    [1/(m sr)] sends along t metres of a view ray from depth z whose light travels with
+    vertical component w_y (the point s metres out lies at depth z + s w_y), attenuated
+    by c [1/m]: j0 (exp(-k z) - exp(-k z - q t)) / q, q = c + k w_y (t (1 - q t / 2) for
+    |q t| < 1e-4)."""
+    q = c + k * w_y
+    x = q * t
+    e = wp.exp(-k * z)
+    if wp.abs(x) < 1.0e-4:
+        return j0 * e * t * (1.0 - 0.5 * x)
+    return j0 * (e - wp.exp(-k * z - x)) / q
+
+
+@wp.func
+def _column(j0: wp.vec3, k: wp.vec3, c: wp.vec3, z: float, w_y: float, t: float):
+    """`_column_channel` per channel."""
+    return wp.vec3(_column_channel(j0[0], k[0], c[0], z, w_y, t),
+                   _column_channel(j0[1], k[1], c[1], z, w_y, t),
+                   _column_channel(j0[2], k[2], c[2], z, w_y, t))
+
+
+@wp.func
+def _single_lookup(sh: ShadeParams, tab: wp.array2d(dtype=wp.vec3), w: wp.vec3):
+    """Bilinear lookup of a `water_single_table` toward the light direction ``w``."""
+    ne = tab.shape[0]
+    na = tab.shape[1]
+    sx = sh.body_sun_w[0]
+    sz = sh.body_sun_w[2]
+    sl = wp.sqrt(sx * sx + sz * sz)
+    hl = wp.sqrt(w[0] * w[0] + w[2] * w[2])
+    cos_phi = wp.float32(1.0)
+    if sl > 1.0e-6 and hl > 1.0e-6:
+        cos_phi = wp.clamp((w[0] * sx + w[2] * sz) / (sl * hl), -1.0, 1.0)
+    x = wp.acos(wp.clamp(w[1], -1.0, 1.0)) / wp.pi * float(ne - 1)
+    y = wp.acos(cos_phi) / wp.pi * float(na - 1)
+    i = wp.min(int(x), ne - 2)
+    j = wp.min(int(y), na - 2)
+    fx = x - float(i)
+    fy = y - float(j)
+    return (tab[i, j] * (1.0 - fy) + tab[i, j + 1] * fy) * (1.0 - fx) + (
+        tab[i + 1, j] * (1.0 - fy) + tab[i + 1, j + 1] * fy) * fx
+
+
+@wp.func
+def water_radiance(sh: ShadeParams, z: float, w: wp.vec3, t: float):
+    """Path radiance in the water [E0/sr]: the light scattered toward the eye along t
+    metres of a view ray that starts at depth z [m] and sees light travelling along ``w``
+    (the reverse of the view direction; t = WATER_FAR for a ray that ends nowhere).
+
+    Quasi-single scattering (Gordon 1973): the refracted sun is a beam of irradiance
+    E_0 / mu_s (E_0 = E_sun l.y (1 - F_sun) on the horizontal under water, mu_s its
+    cosine) that decays with depth as exp(-(a + b_b) z / mu_s) -- light the particles
+    scatter forward goes on with it -- and the view ray is attenuated by the same
+    c' = a + b_b. Each point of the ray scatters toward the eye
+    [b_w p_w(psi) + b_p p_HG(psi)] E_0 / mu_s (psi the angle between the sun's and the
+    light's directions; p_w = 3 (1 + k cos^2 psi) / (4 pi (3 + k)), Morel 1974; p_HG of
+    the particles' asymmetry g) plus an isotropic multiple-scattering source
+    ``water_ms_sun`` E_0 of the same decay, and the sky's ``water_ms_sky`` E_sky decaying
+    as exp(-c' z / mu_sky). The multiple-scattering sources are what the calibrated body
+    (`_body`: Gordon et al. 1988's rrs, Lee et al. 2002, `optics.body_gain`) asks of the
+    upwelling light beyond single scattering: an isotropic source J exp(-K z) seen
+    from above gives L_u(0-, mu_v) = J mu / (c' (mu + mu_v)), the body's path-length
+    factor, so that looking down this is the body at every depth (`_column`)."""
+    l = sh.sun_dir
+    e_0 = sh.sun_irradiance * (wp.max(l[1], 0.0) * (1.0 - sh.sun_fresnel))
+    inv_s = 1.0 / wp.max(sh.body_mu_sun, 1.0e-3)
+    inv_k = 1.0 / wp.max(sh.body_mu_sky, 1.0e-3)
+    ce = sh.water_extinction
+    cq = sh.attenuation
+    single = _column(_single_lookup(sh, sh.water_sun_single, w), ce * inv_s, ce, z, w[1], t) + (
+        _column(_single_lookup(sh, sh.water_sky_single, w), ce * inv_k, ce, z, w[1], t))
+    multiple = _column(wp.cw_mul(e_0, sh.water_ms_sun), cq * inv_s, cq, z, w[1], t) + _column(
+        wp.cw_mul(sh.sky_irradiance, sh.water_ms_sky), cq * inv_k, cq, z, w[1], t)
+    return single + multiple
+
+
+@wp.func
+def water_glow(sh: ShadeParams, z: float, w: wp.vec3):
+    """The sun's glow at depth z [m] toward the light direction ``w`` [E0/sr]: the light the
+    particles scattered into their forward peak (delta-Eddington's truncated g^2 of b_p,
+    which `water_radiance`'s scaled medium sends on with the beam), spread about the
+    beam's direction: after n such scatterings the beam's angular spread is close to HG
+    of g^n (HG's Legendre moments multiply); n is Poisson of mean tau = g^2 b_p z / mu,
+    and the light scattered at least once is E_b exp(-c'' z / mu) (1 - exp(-tau)) with
+    mean order n = tau / (1 - exp(-tau)) (c'' the scaled medium's extinction)."""
+    mu = wp.max(-sh.water_beam_dir[1], 1.0e-3)
+    cos_psi = wp.dot(sh.water_beam_dir, w)
+    out = wp.vec3(0.0)
+    for i in range(3):
+        tau = sh.water_peak[i] * z / mu
+        if tau > 1.0e-6:
+            spread = 1.0 - wp.exp(-tau)
+            order = tau / wp.max(spread, 1.0e-12)
+            g = wp.pow(wp.max(sh.water_peak_g[i], 0.0), order)
+            e = sh.water_beam[i] * wp.exp(-sh.water_extinction[i] * z / mu) * spread
+            out[i] = e * henyey_greenstein(g, cos_psi)
+    return out
+
+
+@wp.func
+def water_view_below(sh: ShadeParams, eye_y: float, d: wp.vec3, t: float):
+    """(transmittance, path radiance) of the water along a view ray from an eye at height
+    ``eye_y`` [m] (< 0 under water) in direction d, t metres long; t < 0: the ray meets
+    nothing, and ends at the mean plane y = 0 if it rises (else it never ends)."""
+    z = wp.max(-eye_y, 0.0)
+    length = t
+    if t < 0.0:
+        length = WATER_FAR
+        if d[1] > 0.0:
+            length = z / d[1]
+    tr = _transmittance(sh.water_extinction, wp.min(length, WATER_FAR))
+    return tr, water_radiance(sh, z, -d, length) + water_glow(sh, z, -d)
+
+
+@wp.func
+def surface_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), n: wp.vec3,
+                        cov: wp.vec3, v: wp.vec3, z: float):
+    """(reflection, transmission of the sky, of the sun) of the surface seen from below
+    [E0/sr], ``n`` the filtered
+    normal (up), ``v`` toward the eye (down), z the depth of the point [m], through the
+    Beckmann lobe of the unresolved slopes ``cov`` (world slope covariance, added in
+    slope space to n's slopes as `brdf.beckmann_d_slope_space`): 3 x 3 sigma points of
+    the Gaussian (+-sqrt(3) sigma along the Cholesky axes, weights 1/6, 2/3, 1/6: exact
+    for the slopes' moments to the fifth order), each weighted by its visible projected
+    area (v.m) / m.y, with the exact Fresnel F from inside: F x the water's radiance
+    toward the mirror direction (`water_radiance`; total internal reflection where F = 1)
+    and (1 - F) n^2 x the sky refracted out (radiance in water is n^2 that in air). The
+    sun: the rough dielectric BTDF (Walter et al. 2007, eq. 21) of the slope-space lobe
+    widened by the sun disk, E_sun (i.h) |o.h| n^2 (1 - F) G2 D / (|o.n| (i.h + n o.h)^2)."""
+    sn_x = -n[0] / n[1]
+    sn_z = -n[2] / n[1]
+    l00 = wp.sqrt(wp.max(cov[0], 0.0))
+    l10 = wp.where(l00 > 0.0, cov[2] / wp.max(l00, 1.0e-12), 0.0)
+    l11 = wp.sqrt(wp.max(cov[1] - l10 * l10, 0.0))
+    eta2 = sh.ior * sh.ior
+    refl = wp.vec3(0.0)
+    trans = wp.vec3(0.0)
+    wsum = wp.float32(0.0)
+    for a in range(3):
+        xa = float(a - 1) * SIGMA_POINT
+        wa = wp.where(a == 1, 2.0 / 3.0, 1.0 / 6.0)
+        for b in range(3):
+            xb = float(b - 1) * SIGMA_POINT
+            wb = wp.where(b == 1, 2.0 / 3.0, 1.0 / 6.0)
+            m = wp.normalize(wp.vec3(-(sn_x + l00 * xa), 1.0, -(sn_z + l10 * xa + l11 * xb)))
+            vm = -wp.dot(v, m)
+            if vm > 0.0:
+                wgt = wa * wb * vm / m[1]
+                wsum += wgt
+                f = brdf.fresnel_dielectric(-vm, sh.ior)
+                r = brdf.reflect(v, -m)
+                far = wp.where(r[1] < 0.0, WATER_FAR, 0.0)
+                refl += water_radiance(sh, z, -r, far) * (wgt * f)
+                wt, ok = brdf.refract(v, m, sh.ior)
+                if ok and wt[1] > 0.0:
+                    trans += sky_lookup(sky_table, wt) * (wgt * (1.0 - f) * eta2)
+    inv = 1.0 / wp.max(wsum, 1.0e-12)
+    refl = refl * inv
+    trans = trans * inv
+    # The sun through the lobe.
+    sun = wp.vec3(0.0)
+    i = sh.sun_dir
+    cos_i = wp.dot(i, n)
+    cos_o = -wp.dot(v, n)
+    h = -(i + v * sh.ior)
+    hl = wp.length(h)
+    if cos_i > 0.0 and cos_o > 0.0 and hl > 0.0:
+        h = h / hl
+        if h[1] < 0.0:
+            h = -h
+        ih = wp.dot(i, h)
+        oh = wp.dot(v, h)
+        denom = ih + sh.ior * oh
+        if ih > 0.0 and oh < 0.0 and wp.abs(denom) > 1.0e-6:
+            cs = cov + wp.vec3(sh.sun_sigma2, sh.sun_sigma2, 0.0)
+            dd = brdf.beckmann_d_slope_space(h, n, cs)
+            alpha = wp.sqrt(cs[0] + cs[1])
+            g2 = brdf.beckmann_g2_height_correlated(cos_i, cos_o, alpha)
+            f = brdf.fresnel_dielectric(ih, sh.ior)
+            ft = ih * (-oh) * eta2 * (1.0 - f) * g2 * dd / (cos_o * denom * denom)
+            sun = sh.sun_irradiance * ft
+    return refl, trans, sun
 
 
 @wp.func
@@ -508,23 +726,39 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
 
 
 @wp.func
+def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
+                      data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32),
+                      x0: float, z0: float, d: wp.vec3, t: float, pixel_angle: float,
+                      eye_y: float):
+    """The surface seen from below (camera under water at height ``eye_y``), before the
+    water between: (reflection, transmission, foam coverage, the filtered normal toward
+    the eye) of `surface_below_terms`, the unresolved slopes above the footprint's cut
+    as in `shade_water`. Shared by the beauty and the passes."""
+    v = -d
+    footprint = sh.normal_filter * t * pixel_angle / wp.sqrt(wp.max(wp.abs(d[1]), GRAZING_MIN))
+    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
+    n = _face(-sample_normal(s), v)  # toward the eye, down into the water
+    k_cut = sh.k_grid
+    if footprint > 0.0:
+        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
+    cov = _slope_cov_above(sh, k_cut)
+    z = wp.max(-(eye_y + t * d[1]), 0.0)
+    refl, trans, sun = surface_below_terms(sh, sky_table, -n, cov, v, z)
+    # The sun's light that the particles' forward peak scatters on the way is the glow
+    # (`water_glow`): what comes straight through is exp(-(c'' + g^2 b_p) t).
+    trans = trans + wp.cw_mul(sun, _transmittance(sh.water_peak, t))
+    return refl, trans, foam, n
+
+
+@wp.func
 def shade_water_below(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
                       sp_sky: sky.SkyParams, data: wp.array(dtype=vec8),
                       offsets: wp.array(dtype=wp.int32), x0: float, z0: float, d: wp.vec3,
-                      t: float, pixel_angle: float):
+                      t: float, pixel_angle: float, eye_y: float):
     """Radiance of the surface seen from below (camera under water), before extinction."""
-    v = -d
-    footprint = sh.normal_filter * t * pixel_angle / wp.sqrt(wp.max(wp.abs(d[1]), GRAZING_MIN))
-    s, _foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
-    n = -sample_normal(s)  # toward the eye, down into the water
-    n = _face(n, v)
-    deep = _deep_color_below(sh)
-    fresnel = brdf.fresnel_dielectric(-wp.dot(n, v), sh.ior)  # from the inside
-    color = deep * fresnel
-    wt, ok = brdf.refract(v, -n, sh.ior)
-    if ok and wt[1] > 0.0:
-        color = color + sky_view(sky_table, sp_sky, sh.cos_sun_radius, wt) * (1.0 - fresnel)
-    return color
+    refl, trans, _foam, _n = water_below_terms(sh, sky_table, data, offsets, x0, z0, d, t,
+                                               pixel_angle, eye_y)
+    return refl + trans
 
 
 @wp.func
@@ -633,20 +867,20 @@ def shade_pixel(
         if sh.side > 0.0:
             color = sky_view(sky_table, sp_sky, sh.cos_sun_radius, d)
         else:
-            color = _deep_color_below(sh)
+            _tr, color = water_view_below(sh, o[1], d, -1.0)
     elif sh.side > 0.0:
         color = shade_water(sh, sky_table, data, offsets, table, objects, object_count,
                             o + t * d, hit[1], hit[2], d, t, cam.pixel_angle)
     else:
         color = shade_water_below(sh, sky_table, sp_sky, data, offsets, hit[1], hit[2], d, t,
-                                  cam.pixel_angle)
+                                  cam.pixel_angle, o[1])
     if solid:
         if sh.side > 0.0:
             color = _fog(sh, sky_table, color, d, t)
         else:
-            # Under water: Beer-Lambert along the view ray toward the deep-water colour.
-            tr = _transmittance(sh.attenuation, t)
-            color = wp.cw_mul(color, tr) + wp.cw_mul(_deep_color_below(sh), wp.vec3(1.0) - tr)
+            # Under water: the water's extinction and path radiance along the view ray.
+            tr, path = water_view_below(sh, o[1], d, t)
+            color = wp.cw_mul(color, tr) + path
 
     if sp.samples == 1:
         # One sample sits at the pixel centre with weight 1: no accumulation (saves the
@@ -761,6 +995,88 @@ def _refracted_sky_cosine(ior: float, samples: int = 1024) -> float:
     t = (1.0 - brdf.fresnel_dielectric_np(mu, np.full_like(mu, ior))) * mu
     mu_w = np.sqrt(1.0 - (1.0 - mu**2) / ior**2)
     return float(np.sum(mu_w * t) / np.sum(t))
+
+
+def sky_light_in_water(radiance_fn, ior: float, zeniths: int = 32,
+                       azimuths: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """(directions (N, 3), L_w dw_w (N, 3) [E0]): the sky refracted into the water by a flat
+    surface, as propagation directions in water (down) and each one's radiance times
+    solid angle: L_w dw_w = (1 - F) L_sky (cos theta_air / cos theta_w) dw_air (radiance
+    gains n^2, solid angle shrinks by n^2 cos_air / cos_w). Midpoint rule over the sky's
+    hemisphere; ``radiance_fn`` (N, 3) directions -> the sky's radiance (no sun disk)."""
+    th = (np.arange(zeniths) + 0.5) * (0.5 * math.pi / zeniths)
+    ph = (np.arange(azimuths) + 0.5) * (2.0 * math.pi / azimuths)
+    th, ph = np.meshgrid(th, ph, indexing="ij")
+    sa, ca = np.sin(th).ravel(), np.cos(th).ravel()
+    up = np.stack([sa * np.cos(ph.ravel()), ca, sa * np.sin(ph.ravel())], axis=-1)
+    lum = np.asarray(radiance_fn(up), dtype=np.float64).reshape(-1, 3)
+    cw = np.sqrt(1.0 - (1.0 - ca**2) / ior**2)
+    f = brdf.fresnel_dielectric_np(ca, np.full_like(ca, ior))
+    d_omega = sa * (0.5 * math.pi / zeniths) * (2.0 * math.pi / azimuths)
+    wi = np.stack([-up[:, 0] / ior, -cw, -up[:, 2] / ior], axis=-1)
+    return wi, lum * ((1.0 - f) * ca / cw * d_omega)[:, None]
+
+
+def sun_light_in_water(sun_dir, sun_irradiance, ior: float, slope_cov,
+                       nodes: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """(directions (N, 3), E_b (N, 3) [E0]): the sun refracted into the water by the sea's
+    Gaussian slopes (per-axis covariance ``slope_cov`` = (var_xx, var_zz, cov_xz), Cox and
+    Munk 1954): for each facet slope of a nodes x nodes Gauss-Hermite product rule, the
+    refracted beam's direction and its irradiance normal to the beam, E_sun (l.m)+ (1 -
+    F(l.m)) / (m.y mu_w) times the rule's weight -- the flux per horizontal area a facet
+    passes (its area per horizontal area is 1 / m.y) over the beam's cosine mu_w. Facets
+    facing away from the sun pass nothing (no shadowing by other waves)."""
+    x, wgt = np.polynomial.hermite_e.hermegauss(nodes)  # weight exp(-x^2 / 2)
+    wgt = wgt / wgt.sum()
+    xa, xb = (v.ravel() for v in np.meshgrid(x, x, indexing="ij"))
+    wab = np.outer(wgt, wgt).ravel()
+    vxx, vzz = (max(float(v), 0.0) for v in slope_cov[:2])
+    cxz = float(slope_cov[2])
+    l00 = math.sqrt(vxx)
+    l10 = cxz / l00 if l00 > 0.0 else 0.0
+    l11 = math.sqrt(max(vzz - l10 * l10, 0.0))
+    sx, sz = l00 * xa, l10 * xa + l11 * xb
+    m = np.stack([-sx, np.ones_like(sx), -sz], axis=-1)
+    m /= np.linalg.norm(m, axis=-1, keepdims=True)
+    l = np.asarray(sun_dir, dtype=np.float64)
+    cos_i = m @ l
+    f = brdf.fresnel_dielectric_np(np.clip(cos_i, 0.0, 1.0), np.full_like(cos_i, ior))
+    # Snell about m: wt = -l / n + (cos_i / n - cos_t) m.
+    cos_t = np.sqrt(np.maximum(1.0 - (1.0 - cos_i**2) / ior**2, 0.0))
+    wt = -l[None, :] / ior + (cos_i / ior - cos_t)[:, None] * m
+    wt /= np.linalg.norm(wt, axis=-1, keepdims=True)
+    ok = (cos_i > 0.0) & (wt[:, 1] < -1e-3)
+    flux = np.where(ok, wab * cos_i * (1.0 - f) / m[:, 1], 0.0)
+    e_b = flux / np.maximum(-wt[:, 1], 1e-3)
+    return wt[ok], e_b[ok, None] * np.asarray(sun_irradiance, dtype=np.float64)[None, :]
+
+
+def water_single_table(light_dirs, light, b_w, b_p, g, k: float, sun_dir) -> np.ndarray:
+    """(WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS, 3) single scattering just below the
+    surface of light arriving along ``light_dirs`` (N, 3) with radiance x solid angle (or
+    beam irradiance) ``light`` (N, 3): J(w) = sum [b_w p_w + b_p p_HG](w_i . w) light_i
+    [E0/(m sr)] toward the light direction w on the grid (its angle from the zenith uniform
+    in [0, pi], azimuth
+    from the refracted sun's propagation uniform in [0, pi]); p_w = 3 (1 + k cos^2) /
+    (4 pi (3 + k)) (Morel 1974), p_HG of asymmetry g per channel."""
+    s = np.asarray(sun_dir, dtype=np.float64)
+    sh = np.array([-s[0], -s[2]])
+    sh = sh / np.linalg.norm(sh) if np.linalg.norm(sh) > 1e-9 else np.array([1.0, 0.0])
+    theta = np.linspace(0.0, math.pi, WATER_TABLE_ZENITHS)
+    phi = np.linspace(0.0, math.pi, WATER_TABLE_AZIMUTHS)
+    theta, phi = np.meshgrid(theta, phi, indexing="ij")
+    wy, hr = np.cos(theta), np.sin(theta)
+    cx = np.cos(phi) * sh[0] - np.sin(phi) * sh[1]
+    cz = np.cos(phi) * sh[1] + np.sin(phi) * sh[0]
+    w = np.stack([hr * cx, wy, hr * cz], axis=-1).reshape(-1, 3)
+    cos_psi = np.clip(w @ np.asarray(light_dirs, dtype=np.float64).T, -1.0, 1.0)
+    p_w = 3.0 * (1.0 + k * cos_psi**2) / (4.0 * math.pi * (3.0 + k))
+    out = np.empty((w.shape[0], 3))
+    for ch in range(3):
+        gc = float(g[ch])
+        p_hg = (1.0 - gc * gc) / (4.0 * math.pi * (1.0 + gc * gc - 2.0 * gc * cos_psi) ** 1.5)
+        out[:, ch] = (float(b_w[ch]) * p_w + float(b_p[ch]) * p_hg) @ light[:, ch]
+    return out.reshape(WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS, 3)
 
 
 @functools.lru_cache(maxsize=16)
@@ -885,6 +1201,81 @@ class Renderer:
                 optics.body_gain(medium, mu_sun_w), optics.body_gain(medium, mu_sky_w),
                 sun_w, molecular, particle, np.asarray(medium.particle_g, dtype=np.float64))
 
+    @functools.cached_property
+    def _water_column(self):
+        """(b_w, b_p [1/m], k, the multiple-scattering sources of the sun and the sky
+        [1/(m sr)]) of `water_radiance`: the isotropic source J exp(-c' z / mu) whose
+        upwelling light J mu / (c' (mu + mu_v)) is the calibrated body's (n^2 `_body`:
+        rrs gain (mu + 1) / (mu + mu_v) per unit E_0, i.e. J = rrs gain (mu + 1) c' / mu),
+        less, for the sun, its single scattering toward the zenith (which `water_radiance`
+        adds with the phase functions), b p(psi = pi - theta_s) / mu_s; per unit E_0 (the
+        sun's horizontal irradiance under water) and the sky's E_sky above (times its
+        hemispherical 1 - F)."""
+        from oceanwarp.render import optics
+
+        w = self.cfg.water
+        medium = optics.water_medium(w)
+        (_f, _a, attenuation, _rrs, mu_s, mu_k, sun_gain, sky_gain, *_rest) = self._optics
+        b = np.asarray(medium.scattering, dtype=np.float64)
+        f = np.asarray(medium.molecular_fraction, dtype=np.float64)
+        g = np.asarray(medium.particle_g, dtype=np.float64)
+        k = float(medium.molecular_anisotropy)
+        b_w, b_p = f * b, (1.0 - f) * b
+        peak, g_peak = g * g * b_p, g
+        # delta-Eddington scaling of the particles' lobe (Joseph, Wiscombe and Weinman
+        # 1976): the fraction g^2 scattered into the forward peak goes on with the light.
+        trunc = g * g
+        b_p = b_p * (1.0 - trunc)
+        g = np.where(trunc < 1.0, (g - trunc) / np.maximum(1.0 - trunc, 1e-12), 0.0)
+        rrs = np.asarray(medium.body_rrs, dtype=np.float64)
+        c = np.asarray(attenuation, dtype=np.float64)
+        ce = np.asarray(medium.absorption, dtype=np.float64) + b_w + b_p
+        sun_dir = np.asarray(self.env.sun_dir, dtype=np.float64)
+        sky_table = water_single_table(*sky_light_in_water(self.env.radiance_np, float(w.ior)),
+                                       b_w, b_p, g, k, sun_dir)
+        e_sky = np.maximum(np.asarray(self.env.sky_irradiance, dtype=np.float64), 1e-30)
+        # The body toward the zenith (mu_v = 1) per unit source, less single scattering's.
+        body_sky = (1.0 - _fresnel_albedo(float(w.ior))) * rrs * np.asarray(sky_gain)
+        ss_sky = sky_table[0, 0] / e_sky * mu_k / (ce * (mu_k + 1.0))
+        ms_sky = np.maximum(body_sky - ss_sky, 0.0) * c * (mu_k + 1.0) / mu_k
+        return b_w, b_p, g, k, rrs * np.asarray(sun_gain), ms_sky, sky_table, ce, peak, g_peak
+
+    def _water_sun(self, frame: OceanFrame):
+        """(the sun's single-scattering table, its multiple-scattering source per unit E_0)
+        for the sea's total slope covariance (the frame's at its smallest k, plus
+        ``water.roughness``), cached on it: the sun refracted by every slope of the sea
+        (`sun_light_in_water`)."""
+        rows = [r for r in frame.unresolved_slope_covariance or () if r[0] > 0]
+        if rows:
+            cov = np.array(min(rows)[1:], dtype=np.float64)
+        else:
+            pairs = [p for p in frame.unresolved_slope_variance or () if p[0] > 0]
+            half = 0.5 * min(pairs)[1] if pairs else 0.0
+            cov = np.array([half, half, 0.0])
+        alpha = float(self.cfg.water.roughness)
+        cov = cov + np.array([0.5 * alpha * alpha, 0.5 * alpha * alpha, 0.0])
+        key = tuple(float(x) for x in cov)
+        cached = getattr(self, "_water_sun_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        b_w, b_p, g, k, body_sun, _ms_sky, _sky, ce, _peak, _g = self._water_column
+        sun_dir = np.asarray(self.env.sun_dir, dtype=np.float64)
+        sun = np.asarray(self.sky.sun_color, dtype=np.float64)
+        dirs, e_b = sun_light_in_water(sun_dir, sun, float(self.cfg.water.ior), cov)
+        table = water_single_table(dirs, e_b, b_w, b_p, g, k, sun_dir)
+        beam = e_b.sum(axis=0)
+        mean = (dirs * e_b[:, 1:2]).sum(axis=0)
+        mean = mean / max(np.linalg.norm(mean), 1e-30) if beam[1] > 0.0 else -np.array(
+            [0.0, 1.0, 0.0])
+        e_0 = sun * max(sun_dir[1], 0.0) * (1.0 - self._optics[0])
+        mu_s = max(float(self._optics[4]), 1.0e-3)
+        c = np.asarray(self._optics[2], dtype=np.float64)
+        ss_sun = table[0, 0] / np.maximum(e_0, 1e-30) * mu_s / (ce * (mu_s + 1.0))
+        ms_sun = np.where(e_0 > 0.0, np.maximum(body_sun - ss_sun, 0.0), 0.0) * (
+            c * (mu_s + 1.0) / mu_s)
+        self._water_sun_cache = (key, (table, ms_sun, beam, mean))
+        return table, ms_sun, beam, mean
+
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
         w = cfg.water
@@ -904,6 +1295,22 @@ class Renderer:
         sh.body_molecular = wp.vec3(*molecular.astype(np.float32))
         sh.body_particle = wp.vec3(*particle.astype(np.float32))
         sh.body_particle_g = wp.vec3(*g.astype(np.float32))
+        (b_w, b_p, _g, sh.molecular_k, _body_sun, ms_sky, sky_single, ce, peak,
+         g_peak) = self._water_column
+        sh.water_extinction = wp.vec3(*ce.astype(np.float32))
+        sh.water_peak = wp.vec3(*peak.astype(np.float32))
+        sh.water_peak_g = wp.vec3(*g_peak.astype(np.float32))
+        sun_single, ms_sun, beam, beam_dir = self._water_sun(frame)
+        sh.water_beam = wp.vec3(*beam.astype(np.float32))
+        sh.water_beam_dir = wp.vec3(*beam_dir.astype(np.float32))
+        sh.water_sun_single = wp.array(sun_single.astype(np.float32), dtype=wp.vec3,
+                                       device=self.device)
+        sh.water_sky_single = wp.array(sky_single.astype(np.float32), dtype=wp.vec3,
+                                       device=self.device)
+        sh.water_molecular = wp.vec3(*b_w.astype(np.float32))
+        sh.water_particle = wp.vec3(*b_p.astype(np.float32))
+        sh.water_ms_sun = wp.vec3(*ms_sun.astype(np.float32))
+        sh.water_ms_sky = wp.vec3(*ms_sky.astype(np.float32))
         sh.body_sun_gain = wp.vec3(*np.asarray(sun_gain, dtype=np.float32))
         sh.body_sky_gain = wp.vec3(*np.asarray(sky_gain, dtype=np.float32))
         sh.seabed_albedo = wp.vec3(*w.seabed_albedo)
