@@ -241,6 +241,20 @@ def to_slope_frame(w: wp.vec3, n: wp.vec3, tx: wp.vec3, tz: wp.vec3) -> wp.vec3:
 
 
 @wp.func
+def reflection_half_vector(n: wp.vec3, v: wp.vec3, l: wp.vec3):
+    """(ok, unit half vector h, n.v, n.l) of a reflection between ``v`` and ``l`` off the
+    side of ``n`` both face; ok is False where either is behind n (or l = -v)."""
+    cos_v = wp.dot(n, v)
+    cos_l = wp.dot(n, l)
+    h = v + l
+    hl = wp.length(h)
+    ok = cos_v > 0.0 and cos_l > 0.0 and hl > 0.0
+    if ok:
+        h = h / hl
+    return ok, h, cos_v, cos_l
+
+
+@wp.func
 def beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3,
                       fresnel: float) -> float:
     """Anisotropic Beckmann reflection f = D G2 F / (4 |n.l| |n.v|) about the mean normal
@@ -248,20 +262,30 @@ def beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3,
     factor (1: the white-furnace lobe). Zero unless v and l are on n's side. Does not
     include the cosine of ``l``. Times (n.l) E_sun it is the glitter radiance
     E F p(zx, zz) G2 / (4 cos(theta_v) cos^4(beta)) of Cox and Munk (1954)."""
-    cos_v = wp.dot(n, v)
-    cos_l = wp.dot(n, l)
-    if cos_v <= 0.0 or cos_l <= 0.0:
-        return 0.0
-    h = v + l
-    hl = wp.length(h)
-    if hl <= 0.0:
+    ok, h, cos_v, cos_l = reflection_half_vector(n, v, l)
+    if not ok:
         return 0.0
     tx, tz = slope_frame(n)
-    hs = to_slope_frame(h / hl, n, tx, tz)
+    hs = to_slope_frame(h, n, tx, tz)
     d = beckmann_d_aniso(hs, slope_cov)
-    g = 1.0 / (1.0 + beckmann_lambda_aniso(to_slope_frame(v, n, tx, tz), slope_cov)
-               + beckmann_lambda_aniso(to_slope_frame(l, n, tx, tz), slope_cov))
+    g = beckmann_g2_in_frame(v, l, n, tx, tz, slope_cov)
     return d * g * fresnel / wp.max(4.0 * cos_v * cos_l, SPECULAR_DENOM_MIN)
+
+
+@wp.func
+def beckmann_g2_in_frame(v: wp.vec3, l: wp.vec3, n: wp.vec3, tx: wp.vec3, tz: wp.vec3,
+                         slope_cov: wp.vec3) -> float:
+    """Height-correlated Smith G2 = 1 / (1 + Lambda(v) + Lambda(l)) of the anisotropic
+    Beckmann lobe about ``n`` (covariance in its `slope_frame` (tx, tz))."""
+    return 1.0 / (1.0 + beckmann_lambda_aniso(to_slope_frame(v, n, tx, tz), slope_cov)
+                  + beckmann_lambda_aniso(to_slope_frame(l, n, tx, tz), slope_cov))
+
+
+@wp.func
+def facet_slope_offset(h: wp.vec3, n: wp.vec3):
+    """World slopes of a microfacet normal ``h`` less those of the facet ``n`` (both
+    with positive y): s_h - s_n, s = -(x, z) / y."""
+    return n[0] / n[1] - h[0] / h[1], n[2] / n[1] - h[2] / h[1]
 
 
 @wp.func
@@ -281,8 +305,7 @@ def beckmann_d_slope_space(h: wp.vec3, n: wp.vec3, slope_cov: wp.vec3) -> float:
     if hl <= 0.0 or h[1] <= 0.0 or n[1] <= 0.0:
         return 0.0
     c = h[1] / hl
-    zx = n[0] / n[1] - h[0] / h[1]
-    zz = n[2] / n[1] - h[2] / h[1]
+    zx, zz = facet_slope_offset(h, n)
     c2 = c * c
     return n[1] * gaussian_slope_pdf(zx, zz, slope_cov) / (c2 * c2)
 
@@ -295,27 +318,17 @@ def slope_space_beckmann_specular(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov:
     (`beckmann_d_slope_space`), exact dielectric Fresnel, height-correlated Smith G2 of
     the lobe about n (masking is a small part of a glint). Times (n.l) E_sun it is Cox
     and Munk's glitter E F p G2 / (4 cos(theta_v) cos^4(beta)) for n = +Y."""
-    cos_v = wp.dot(n, v)
-    cos_l = wp.dot(n, l)
-    if cos_v <= 0.0 or cos_l <= 0.0:
+    ok, h, cos_v, cos_l = reflection_half_vector(n, v, l)
+    if not ok or h[1] <= 0.0 or n[1] <= 0.0:
         return 0.0
-    h = v + l
-    hl = wp.length(h)
-    if hl <= 0.0:
-        return 0.0
-    h = h / hl
-    if h[1] <= 0.0 or n[1] <= 0.0:
-        return 0.0
-    zx = n[0] / n[1] - h[0] / h[1]
-    zz = n[2] / n[1] - h[2] / h[1]
+    zx, zz = facet_slope_offset(h, n)
     q, det = gaussian_slope_exponent(zx, zz, slope_cov)
     if q > SLOPE_EXPONENT_MAX:  # far off the glint (most pixels): nothing to reflect
         return 0.0
     c2 = h[1] * h[1]
     d = n[1] * wp.exp(-0.5 * q) / (2.0 * wp.pi * wp.sqrt(det) * c2 * c2)
     tx, tz = slope_frame(n)
-    g = 1.0 / (1.0 + beckmann_lambda_aniso(to_slope_frame(v, n, tx, tz), slope_cov)
-               + beckmann_lambda_aniso(to_slope_frame(l, n, tx, tz), slope_cov))
+    g = beckmann_g2_in_frame(v, l, n, tx, tz, slope_cov)
     f = fresnel_dielectric(wp.dot(v, h), eta)
     return d * g * f / wp.max(4.0 * cos_v * cos_l, SPECULAR_DENOM_MIN)
 
