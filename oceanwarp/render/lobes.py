@@ -159,10 +159,13 @@ def _bilinear_level(sky: wp.array3d(dtype=wp.vec3), level: int, x: float, y: flo
     na = sky.shape[2]
     j0 = wp.min(int(x), ne - 2)
     fx = x - float(j0)
-    i0 = int(y)
+    i0 = int(y)  # y in [0, na] (`rough_sky`): wrap without an integer division
     fy = y - float(i0)
-    i0 = i0 % na
-    i1 = (i0 + 1) % na
+    if i0 >= na:
+        i0 = i0 - na
+    i1 = i0 + 1
+    if i1 >= na:
+        i1 = 0
     a = wp.lerp(sky[level, j0, i0], sky[level, j0, i1], fy)
     b = wp.lerp(sky[level, j0 + 1, i0], sky[level, j0 + 1, i1], fy)
     return wp.lerp(a, b, fx)
@@ -181,13 +184,16 @@ def rough_sky(lt: LobeTables, r: wp.vec3, alpha: float):
     if phi < 0.0:
         phi = phi + 2.0 * wp.pi
     y = wp.clamp(phi * (float(na) / (2.0 * wp.pi)), 0.0, float(na))
-    own = sky_lookup(lt.radiance, r)
     c0 = _bilinear_level(lt.sky, i0, x, y)
     c1 = _bilinear_level(lt.sky, i0 + 1, x, y)
-    if level_alpha(i0, levels, lt.alpha_max) < RATIO_ALPHA:
-        c0 = wp.cw_mul(c0, own)
-    if level_alpha(i0 + 1, levels, lt.alpha_max) < RATIO_ALPHA:
-        c1 = wp.cw_mul(c1, own)
+    ratio0 = level_alpha(i0, levels, lt.alpha_max) < RATIO_ALPHA
+    ratio1 = level_alpha(i0 + 1, levels, lt.alpha_max) < RATIO_ALPHA
+    if ratio0 or ratio1:  # the smooth levels hold ratios to the sky's own radiance
+        own = sky_lookup(lt.radiance, r)
+        if ratio0:
+            c0 = wp.cw_mul(c0, own)
+        if ratio1:
+            c1 = wp.cw_mul(c1, own)
     return wp.lerp(c0, c1, fa)
 
 
