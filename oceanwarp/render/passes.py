@@ -13,16 +13,18 @@ sky + reflection + specular + transmission + foam + objects + fog = beauty:
 
 - ``sky``: what rays that leave the scene see (the sky model and the sun disk).
 - ``reflection``: the sky reflected by the water (F x sky in the mirror direction);
-  seen from below, the deep colour reflected by the underside.
+  seen from below, the water's own light reflected by the underside (totally beyond
+  Snell's window).
 - ``specular``: the sun's specular lobe on the water.
 - ``transmission``: light refracted out of the water toward the eye, (1 - F) x the body
   (subsurface scattering and the seabed through the water column); seen from below,
-  the sky through Snell's window.
+  the sky and the sun through Snell's window.
 - ``foam``: the foam layer (coverage x its diffuse look).
 - ``objects``: the scene objects.
 - ``fog``: aerial perspective, the air's in-scattered light (every other term is
   multiplied by the air's transmittance, `environment.aerial_lookup`); under
-  water, the deep colour the water column adds (and the water seen when nothing is hit).
+  water, the water's own light along the view ray and the sun's glow
+  (`renderer.water_view_below`; all of what is seen when nothing is hit).
 
 Every term except ``fog`` is multiplied by the extinction of its path, as the beauty is.
 

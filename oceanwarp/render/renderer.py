@@ -61,8 +61,7 @@ the sun, n the shading normal):
   medium's band-effective absorption, b_b its backscattering: forward-scattered light goes
   on, Gordon's quasi-single scattering) blends the deep body toward the seabed (albedo
   ``water.seabed_albedo``, lit by the refracted sun and the sky through the same column).
-  Deep water (the default) is the deep body. A camera under water sees everything through
-  exp(-(a + b_b) t) toward the deep body's radiance in water, n^2 L_u / n^2 = L_u.
+  Deep water (the default) is the deep body.
 - Foam: coverage from ``frame.foam`` (filtered like the normal), a diffuse look with
   albedo ``water.foam_color`` (`brdf.object_brdf`, roughness ``water.foam_roughness``,
   diffuse roughness ``water.foam_diffuse_roughness`` (Oren-Nayar, `brdf.eon_diffuse`),
@@ -82,8 +81,33 @@ march's hit or miss of far crests, which a last-bit change of the build flips. W
 eye inside the march slab a crest that the march hits there is kept (``horizon`` 1).
 Objects are shaded with `brdf.object_brdf` under the sun (with shadows between objects)
 plus sky and sea ambient.
-A camera under the water sees the surface from below (Snell's window, total internal
-reflection), the deep-water colour below, and Beer-Lambert extinction along the view ray.
+A camera under the water (`water_view_below`, `water_below_terms`) sees:
+
+- The water's own light along the view ray, t metres from depth z (to the surface, or
+  without end): `water_radiance`, the source J exp(-K depth) of each kind of light
+  integrated in closed form against the ray's attenuation (`_column`). Single
+  scattering of a delta-Eddington-scaled medium (Joseph, Wiscombe and Weinman 1976: the
+  particles' fraction g^2 scattered into their forward peak goes on with the light,
+  b_p' = (1 - g^2) b_p, g' = g / (1 + g), extinction c'' = a + b_w + b_p'): of the sun
+  refracted by every slope of the sea (Gaussian, the frame's total slope covariance,
+  Cox and Munk 1954; a 24 x 24 Gauss-Hermite rule, `sun_light_in_water`) and of the sky
+  refracted into Snell's cone (`sky_light_in_water`), both tabulated once per sky over
+  the light's direction (`water_single_table`, molecular p_w of Morel 1974 and the
+  scaled HG); plus an isotropic multiple-scattering source per kind, decaying as
+  exp(-(a + b_b) z / mu), sized so that the upwelling light is the calibrated body of
+  `_body` (an isotropic source seen from above gives J mu / (c' (mu + mu_v)), the
+  body's path-length factor), less single scattering's share; the sky's at this sky's
+  own mean cosine under water.
+- The sun's glow (`water_glow`): the light of the truncated forward peak, after a
+  Poisson number n of such scatterings (mean tau / (1 - exp(-tau)), tau = g^2 b_p z /
+  mu) spread about the beam as HG of g^n; what comes straight through from the sun is
+  then exp(-c t) (c = a + b).
+- The surface from below through the lobe of the unresolved slopes (`surface_below_terms`:
+  a 5 x 5 Gauss-Hermite rule over the slopes, the exact Fresnel from inside): Snell's
+  window n^2 (1 - F) x the sky refracted out (radiance in water is n^2 that in air),
+  the water's light reflected, totally beyond the critical angle asin(1 / n), and the
+  sun through the rough BTDF (Walter et al. 2007), all seen through exp(-c'' t).
+Held to the reference integrator region by region (tests/test_fast_vs_reference_under.py).
 
 Threads: on the CPU, ``threads`` Python threads each march and shade every T-th row
 (interleaved rows balance the costly rows near the horizon; a CPU launch is one serial
@@ -127,7 +151,7 @@ from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, t
     sky_lookup,
     sky_table_direction,
 )
-from oceanwarp.render.optics import henyey_greenstein, particle_azimuth_structure
+from oceanwarp.render.optics import particle_azimuth_structure
 from oceanwarp.schema import Config
 from oceanwarp.util import parallel, warp_runtime
 
@@ -162,8 +186,14 @@ WATER_TABLE_ZENITHS = 65
 light direction's angle from the zenith over [0, pi]."""
 WATER_TABLE_AZIMUTHS = 33
 """Columns, uniform in the azimuth from the refracted sun's over [0, pi]."""
-SIGMA_POINT = wp.constant(math.sqrt(3.0))
-"""Sigma points of the slope lobe seen from below: +-sqrt(3) deviations (`surface_below_terms`)."""
+GH5_X1 = wp.constant(1.3556261799742659)
+GH5_X2 = wp.constant(2.8569700138728056)
+"""Nodes of the 5-point Gauss-Hermite rule of a standard normal variable (0, +-x1, +-x2)
+(`surface_below_terms`) [1]."""
+GH5_W0 = wp.constant(0.5333333333333333)
+GH5_W1 = wp.constant(0.2220759220056126)
+GH5_W2 = wp.constant(0.011257411327720691)
+"""... and its weights (numpy.polynomial.hermite_e.hermegauss(5), normalised) [1]."""
 
 
 @wp.struct
@@ -231,11 +261,15 @@ class ShadeParams:
     (delta-Eddington's truncated part: `water_glow`)."""
     water_peak_g: wp.vec3
     """The particles' Henyey-Greenstein asymmetry g per channel [1] (`water_glow`)."""
-    water_beam: wp.vec3
-    """Irradiance normal to the beam of the sun refracted by the sea's slopes just below
-    the surface [E0] (`sun_light_in_water`)."""
-    water_beam_dir: wp.vec3
-    """Its mean propagation direction (down) [1]."""
+    water_sun_glow1: wp.array2d(dtype=wp.vec3)
+    """The refracted sun's light spread by one forward-peak scattering, sum E_b p_HG(g)
+    [E0/sr] over the light's direction (`water_single_table` of `sun_light_in_water`)."""
+    water_sun_glow3: wp.array2d(dtype=wp.vec3)
+    """... by three, p_HG(g^3) (`water_glow` interpolates in the mean order)."""
+    water_sky_glow1: wp.array2d(dtype=wp.vec3)
+    """The refracted sky's light spread by one forward-peak scattering [E0/sr]."""
+    water_sky_glow3: wp.array2d(dtype=wp.vec3)
+    """... by three."""
     water_particle: wp.vec3
     """b_p: scattering by the particles per channel [1/m] (`water_radiance`)."""
     molecular_k: float
@@ -245,6 +279,9 @@ class ShadeParams:
     unit E_0 (its irradiance on the horizontal under water) [1/(m sr)] (`water_radiance`)."""
     water_ms_sky: wp.vec3
     """... and of the sky, per unit sky irradiance on the horizontal above [1/(m sr)]."""
+    water_mu_sky: float
+    """Irradiance-weighted mean cosine under water of this sky's refracted light [1]
+    (`sky_light_in_water`; 0.86 for a uniform sky, less where the sky is bright low)."""
     water_sun_single: wp.array2d(dtype=wp.vec3)
     """Single scattering of the sun refracted by the sea's slopes just below the surface,
     b sum p E_b [E0/(m sr)] (`sun_light_in_water`, `water_single_table`)."""
@@ -491,7 +528,7 @@ def water_radiance(sh: ShadeParams, z: float, w: wp.vec3, t: float):
     l = sh.sun_dir
     e_0 = sh.sun_irradiance * (wp.max(l[1], 0.0) * (1.0 - sh.sun_fresnel))
     inv_s = 1.0 / wp.max(sh.body_mu_sun, 1.0e-3)
-    inv_k = 1.0 / wp.max(sh.body_mu_sky, 1.0e-3)
+    inv_k = 1.0 / wp.max(sh.water_mu_sky, 1.0e-3)
     ce = sh.water_extinction
     cq = sh.attenuation
     single = _column(_single_lookup(sh, sh.water_sun_single, w), ce * inv_s, ce, z, w[1], t) + (
@@ -502,26 +539,45 @@ def water_radiance(sh: ShadeParams, z: float, w: wp.vec3, t: float):
 
 
 @wp.func
-def water_glow(sh: ShadeParams, z: float, w: wp.vec3):
-    """The sun's glow at depth z [m] toward the light direction ``w`` [E0/sr]: the light the
-    particles scattered into their forward peak (delta-Eddington's truncated g^2 of b_p,
-    which `water_radiance`'s scaled medium sends on with the beam), spread about the
-    beam's direction: after n such scatterings the beam's angular spread is close to HG
-    of g^n (HG's Legendre moments multiply); n is Poisson of mean tau = g^2 b_p z / mu,
-    and the light scattered at least once is E_b exp(-c'' z / mu) (1 - exp(-tau)) with
-    mean order n = tau / (1 - exp(-tau)) (c'' the scaled medium's extinction)."""
-    mu = wp.max(-sh.water_beam_dir[1], 1.0e-3)
-    cos_psi = wp.dot(sh.water_beam_dir, w)
+def _glow_weights(peak: float, z: float, mu: float, c: float):
+    """(light scattered at least once by the forward peak at depth z, interpolation weight
+    of the third order's table) of one channel: the light E exp(-c'' z / mu) (1 - exp(-tau))
+    of tau = g^2 b_p z / mu, its mean order n = tau / (1 - exp(-tau)) in [1, 3]."""
+    tau = peak * z / mu
+    if tau <= 1.0e-6:
+        return 0.0, 0.0
+    spread = 1.0 - wp.exp(-tau)
+    order = tau / wp.max(spread, 1.0e-12)
+    return wp.exp(-c * z / mu) * spread, wp.clamp(0.5 * (order - 1.0), 0.0, 1.0)
+
+
+@wp.func
+def _glow_kind(sh: ShadeParams, one: wp.vec3, three: wp.vec3, z: float, mu: float):
+    """`water_glow` of one kind of light from its tables' values toward w."""
     out = wp.vec3(0.0)
     for i in range(3):
-        tau = sh.water_peak[i] * z / mu
-        if tau > 1.0e-6:
-            spread = 1.0 - wp.exp(-tau)
-            order = tau / wp.max(spread, 1.0e-12)
-            g = wp.pow(wp.max(sh.water_peak_g[i], 0.0), order)
-            e = sh.water_beam[i] * wp.exp(-sh.water_extinction[i] * z / mu) * spread
-            out[i] = e * henyey_greenstein(g, cos_psi)
+        e, u = _glow_weights(sh.water_peak[i], z, mu, sh.water_extinction[i])
+        out[i] = e * (one[i] + (three[i] - one[i]) * u)
     return out
+
+
+@wp.func
+def water_glow(sh: ShadeParams, z: float, w: wp.vec3):
+    """The glow at depth z [m] toward the light direction ``w`` [E0/sr]: the light the
+    particles scattered into their forward peak (delta-Eddington's truncated g^2 of b_p,
+    which `water_radiance`'s scaled medium sends on with the light), spread about each
+    direction of the refracted sun and sky: after n such scatterings light is spread
+    close to HG of g^n (HG's Legendre moments multiply); n is Poisson of mean tau = g^2
+    b_p z / mu, the light scattered at least once E exp(-c'' z / mu) (1 - exp(-tau)) with
+    mean order n = tau / (1 - exp(-tau)), between the tables of g and g^3 (c'' the scaled
+    medium's extinction, mu the sun's cosine under water or the sky's mean cosine)."""
+    mu_s = wp.max(sh.body_mu_sun, 1.0e-3)
+    mu_k = wp.max(sh.water_mu_sky, 1.0e-3)
+    sun = _glow_kind(sh, _single_lookup(sh, sh.water_sun_glow1, w),
+                     _single_lookup(sh, sh.water_sun_glow3, w), z, mu_s)
+    sky = _glow_kind(sh, _single_lookup(sh, sh.water_sky_glow1, w),
+                     _single_lookup(sh, sh.water_sky_glow3, w), z, mu_k)
+    return sun + sky
 
 
 @wp.func
@@ -540,50 +596,66 @@ def water_view_below(sh: ShadeParams, eye_y: float, d: wp.vec3, t: float):
 
 
 @wp.func
+def _hermite_node(i: int):
+    """(node, weight) i of the 5-point Gauss-Hermite rule of a standard normal variable
+    (probabilists' weight exp(-x^2 / 2), weights summing to 1)."""
+    x = wp.float32(0.0)
+    w = wp.float32(GH5_W0)
+    if i == 0 or i == 4:
+        x = GH5_X2
+        w = GH5_W2
+    elif i == 1 or i == 3:
+        x = GH5_X1
+        w = GH5_W1
+    if i < 2:
+        x = -x
+    return x, w
+
+
+@wp.func
 def surface_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), n: wp.vec3,
                         cov: wp.vec3, v: wp.vec3, z: float):
     """(reflection, transmission of the sky, of the sun) of the surface seen from below
-    [E0/sr], ``n`` the filtered
-    normal (up), ``v`` toward the eye (down), z the depth of the point [m], through the
-    Beckmann lobe of the unresolved slopes ``cov`` (world slope covariance, added in
-    slope space to n's slopes as `brdf.beckmann_d_slope_space`): 3 x 3 sigma points of
-    the Gaussian (+-sqrt(3) sigma along the Cholesky axes, weights 1/6, 2/3, 1/6: exact
-    for the slopes' moments to the fifth order), each weighted by its visible projected
-    area (v.m) / m.y, with the exact Fresnel F from inside: F x the water's radiance
-    toward the mirror direction (`water_radiance`; total internal reflection where F = 1)
-    and (1 - F) n^2 x the sky refracted out (radiance in water is n^2 that in air). The
-    sun: the rough dielectric BTDF (Walter et al. 2007, eq. 21) of the slope-space lobe
-    widened by the sun disk, E_sun (i.h) |o.h| n^2 (1 - F) G2 D / (|o.n| (i.h + n o.h)^2)."""
+    [E0/sr], ``n`` the filtered normal (up), ``v`` toward the eye (down), z the depth of
+    the point [m], through the Beckmann lobe of the unresolved slopes ``cov`` (world slope
+    covariance, added in slope space to n's slopes as `brdf.beckmann_d_slope_space`): a
+    5 x 5 Gauss-Hermite product rule over the Gaussian slopes (along their Cholesky axes),
+    each facet weighted by its visible projected area (v.m) / m.y, with the exact Fresnel
+    F from inside: the lobe's mean F times the water's radiance toward the mirror
+    direction of n (`water_radiance`, smooth in direction; total internal reflection where
+    F = 1) and per facet (1 - F) n^2 times the sky refracted out (radiance in water is n^2
+    that in air; near the critical angle the facets tilted toward the eye open the window,
+    which the rule's outer nodes at 2.9 sigma resolve). The sun: the rough dielectric BTDF
+    (Walter et al. 2007, eq. 21) of the slope-space lobe widened by the sun disk,
+    E_sun (i.h) |o.h| n^2 (1 - F) G2 D / (|o.n| (i.h + n o.h)^2)."""
     sn_x = -n[0] / n[1]
     sn_z = -n[2] / n[1]
     l00 = wp.sqrt(wp.max(cov[0], 0.0))
     l10 = wp.where(l00 > 0.0, cov[2] / wp.max(l00, 1.0e-12), 0.0)
     l11 = wp.sqrt(wp.max(cov[1] - l10 * l10, 0.0))
     eta2 = sh.ior * sh.ior
-    refl = wp.vec3(0.0)
     trans = wp.vec3(0.0)
+    f_mean = wp.float32(0.0)
     wsum = wp.float32(0.0)
-    for a in range(3):
-        xa = float(a - 1) * SIGMA_POINT
-        wa = wp.where(a == 1, 2.0 / 3.0, 1.0 / 6.0)
-        for b in range(3):
-            xb = float(b - 1) * SIGMA_POINT
-            wb = wp.where(b == 1, 2.0 / 3.0, 1.0 / 6.0)
+    for a in range(5):
+        xa, wa = _hermite_node(a)
+        for b in range(5):
+            xb, wb = _hermite_node(b)
             m = wp.normalize(wp.vec3(-(sn_x + l00 * xa), 1.0, -(sn_z + l10 * xa + l11 * xb)))
             vm = -wp.dot(v, m)
             if vm > 0.0:
                 wgt = wa * wb * vm / m[1]
                 wsum += wgt
                 f = brdf.fresnel_dielectric(-vm, sh.ior)
-                r = brdf.reflect(v, -m)
-                far = wp.where(r[1] < 0.0, WATER_FAR, 0.0)
-                refl += water_radiance(sh, z, -r, far) * (wgt * f)
+                f_mean += wgt * f
                 wt, ok = brdf.refract(v, m, sh.ior)
                 if ok and wt[1] > 0.0:
                     trans += sky_lookup(sky_table, wt) * (wgt * (1.0 - f) * eta2)
     inv = 1.0 / wp.max(wsum, 1.0e-12)
-    refl = refl * inv
     trans = trans * inv
+    r = brdf.reflect(v, -n)
+    far = wp.where(r[1] < 0.0, WATER_FAR, 0.0)
+    refl = water_radiance(sh, z, -r, far) * (f_mean * inv)
     # The sun through the lobe.
     sun = wp.vec3(0.0)
     i = sh.sun_dir
@@ -744,9 +816,9 @@ def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     cov = _slope_cov_above(sh, k_cut)
     z = wp.max(-(eye_y + t * d[1]), 0.0)
     refl, trans, sun = surface_below_terms(sh, sky_table, -n, cov, v, z)
-    # The sun's light that the particles' forward peak scatters on the way is the glow
-    # (`water_glow`): what comes straight through is exp(-(c'' + g^2 b_p) t).
-    trans = trans + wp.cw_mul(sun, _transmittance(sh.water_peak, t))
+    # The light that the particles' forward peak scatters on the way is the glow
+    # (`water_glow`): what comes straight through is exp(-(c'' + g^2 b_p) t) = exp(-c t).
+    trans = wp.cw_mul(trans + sun, _transmittance(sh.water_peak, t))
     return refl, trans, foam, n
 
 
@@ -997,6 +1069,56 @@ def _refracted_sky_cosine(ior: float, samples: int = 1024) -> float:
     return float(np.sum(mu_w * t) / np.sum(t))
 
 
+def water_peak_table(light_dirs, light, g, sun_dir) -> np.ndarray:
+    """`water_single_table`'s grid of the light spread by HG's forward peak alone: the
+    delta-Eddington split p_HG(g) = f P + (1 - f) p_HG(g'), f = g^2, g' = g / (1 + g)
+    (Joseph et al. 1976) read as the peak's own spread P = (p_HG(g) - (1 - f) p_HG(g')) / f
+    (>= 0), so that the scaled medium's single scattering (its p_HG(g')) and the glow
+    together scatter as HG of g [E0/sr]."""
+    g = np.asarray(g, dtype=np.float64)
+    f = g * g
+    g_rest = g / (1.0 + g)
+    zero, one = np.zeros(3), np.ones(3)
+    full = water_single_table(light_dirs, light, zero, one, g, 0.0, sun_dir)
+    rest = water_single_table(light_dirs, light, zero, one, g_rest, 0.0, sun_dir)
+    return np.maximum(full - (1.0 - f) * rest, 0.0) / np.maximum(f, 1e-12)
+
+
+@wp.kernel
+def _water_view_below_kernel(sh: ShadeParams, eye_y: wp.array(dtype=float),
+                             d: wp.array(dtype=wp.vec3), t: wp.array(dtype=float),
+                             tr: wp.array(dtype=wp.vec3), path: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    a, b = water_view_below(sh, eye_y[i], d[i], t[i])
+    tr[i] = a
+    path[i] = b
+
+
+def water_view_below_np(renderer: Renderer, frame: OceanFrame, eye_y, d, t,
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """`water_view_below` elementwise on ``renderer``'s device with its water and sky for
+    ``frame`` (tests): (transmittance, path radiance [E0/sr]), each (..., 3); ``eye_y``
+    [m], unit directions ``d`` (..., 3) and lengths ``t`` [m] (< 0: the ray meets
+    nothing) broadcast together."""
+    eye_y, t = (np.asarray(x, dtype=np.float32) for x in (eye_y, t))
+    d = np.asarray(d, dtype=np.float32)
+    shape = np.broadcast_shapes(eye_y.shape, t.shape, d.shape[:-1])
+    eye_y, t = (np.broadcast_to(x, shape).ravel() for x in (eye_y, t))
+    d = np.broadcast_to(d, (*shape, 3)).reshape(-1, 3)
+    count = int(np.prod(shape))
+    device = renderer.device
+    if count == 0:
+        return np.zeros((*shape, 3)), np.zeros((*shape, 3))
+    _cam, _mp, sh = renderer._prepare(frame, 0.0)
+    tr = wp.empty(count, dtype=wp.vec3, device=device)
+    path = wp.empty(count, dtype=wp.vec3, device=device)
+    wp.launch(_water_view_below_kernel, dim=count,
+              inputs=[sh, wp.array(eye_y, dtype=float, device=device),
+                      wp.array(d, dtype=wp.vec3, device=device),
+                      wp.array(t, dtype=float, device=device), tr, path], device=device)
+    return tr.numpy().reshape(*shape, 3), path.numpy().reshape(*shape, 3)
+
+
 def sky_light_in_water(radiance_fn, ior: float, zeniths: int = 32,
                        azimuths: int = 64) -> tuple[np.ndarray, np.ndarray]:
     """(directions (N, 3), L_w dw_w (N, 3) [E0]): the sky refracted into the water by a flat
@@ -1231,14 +1353,23 @@ class Renderer:
         c = np.asarray(attenuation, dtype=np.float64)
         ce = np.asarray(medium.absorption, dtype=np.float64) + b_w + b_p
         sun_dir = np.asarray(self.env.sun_dir, dtype=np.float64)
-        sky_table = water_single_table(*sky_light_in_water(self.env.radiance_np, float(w.ior)),
-                                       b_w, b_p, g, k, sun_dir)
+        sky_dirs, sky_light = sky_light_in_water(self.env.radiance_np, float(w.ior))
+        sky_table = water_single_table(sky_dirs, sky_light, b_w, b_p, g, k, sun_dir)
         e_sky = np.maximum(np.asarray(self.env.sky_irradiance, dtype=np.float64), 1e-30)
+        # This sky's light under water arrives at its own mean cosine (a low sun's bright
+        # horizon comes in near the critical angle): the body's gain and path-length
+        # factor at that cosine.
+        flux = (sky_light @ np.array([0.2126, 0.7152, 0.0722])) * -sky_dirs[:, 1]
+        mu_k = float(np.sum(flux * -sky_dirs[:, 1]) / max(np.sum(flux), 1e-30))
+        sky_gain = optics.body_gain(medium, mu_k)
         # The body toward the zenith (mu_v = 1) per unit source, less single scattering's.
         body_sky = (1.0 - _fresnel_albedo(float(w.ior))) * rrs * np.asarray(sky_gain)
         ss_sky = sky_table[0, 0] / e_sky * mu_k / (ce * (mu_k + 1.0))
         ms_sky = np.maximum(body_sky - ss_sky, 0.0) * c * (mu_k + 1.0) / mu_k
-        return b_w, b_p, g, k, rrs * np.asarray(sun_gain), ms_sky, sky_table, ce, peak, g_peak
+        glow = [water_peak_table(sky_dirs, sky_light, g_peak**order, sun_dir)
+                for order in (1, 3)]
+        return (b_w, b_p, g, k, rrs * np.asarray(sun_gain), ms_sky, sky_table, ce, peak,
+                g_peak, mu_k, glow)
 
     def _water_sun(self, frame: OceanFrame):
         """(the sun's single-scattering table, its multiple-scattering source per unit E_0)
@@ -1258,23 +1389,21 @@ class Renderer:
         cached = getattr(self, "_water_sun_cache", None)
         if cached is not None and cached[0] == key:
             return cached[1]
-        b_w, b_p, g, k, body_sun, _ms_sky, _sky, ce, _peak, _g = self._water_column
+        b_w, b_p, g, k, body_sun, _ms_sky, _sky, ce, _peak, g_peak, _mu_k, _glow = (
+            self._water_column)
         sun_dir = np.asarray(self.env.sun_dir, dtype=np.float64)
         sun = np.asarray(self.sky.sun_color, dtype=np.float64)
         dirs, e_b = sun_light_in_water(sun_dir, sun, float(self.cfg.water.ior), cov)
         table = water_single_table(dirs, e_b, b_w, b_p, g, k, sun_dir)
-        beam = e_b.sum(axis=0)
-        mean = (dirs * e_b[:, 1:2]).sum(axis=0)
-        mean = mean / max(np.linalg.norm(mean), 1e-30) if beam[1] > 0.0 else -np.array(
-            [0.0, 1.0, 0.0])
+        glow = [water_peak_table(dirs, e_b, g_peak**order, sun_dir) for order in (1, 3)]
         e_0 = sun * max(sun_dir[1], 0.0) * (1.0 - self._optics[0])
         mu_s = max(float(self._optics[4]), 1.0e-3)
         c = np.asarray(self._optics[2], dtype=np.float64)
         ss_sun = table[0, 0] / np.maximum(e_0, 1e-30) * mu_s / (ce * (mu_s + 1.0))
         ms_sun = np.where(e_0 > 0.0, np.maximum(body_sun - ss_sun, 0.0), 0.0) * (
             c * (mu_s + 1.0) / mu_s)
-        self._water_sun_cache = (key, (table, ms_sun, beam, mean))
-        return table, ms_sun, beam, mean
+        self._water_sun_cache = (key, (table, ms_sun, glow))
+        return table, ms_sun, glow
 
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
@@ -1296,13 +1425,15 @@ class Renderer:
         sh.body_particle = wp.vec3(*particle.astype(np.float32))
         sh.body_particle_g = wp.vec3(*g.astype(np.float32))
         (b_w, b_p, _g, sh.molecular_k, _body_sun, ms_sky, sky_single, ce, peak,
-         g_peak) = self._water_column
+         g_peak, sh.water_mu_sky, sky_glow) = self._water_column
         sh.water_extinction = wp.vec3(*ce.astype(np.float32))
         sh.water_peak = wp.vec3(*peak.astype(np.float32))
         sh.water_peak_g = wp.vec3(*g_peak.astype(np.float32))
-        sun_single, ms_sun, beam, beam_dir = self._water_sun(frame)
-        sh.water_beam = wp.vec3(*beam.astype(np.float32))
-        sh.water_beam_dir = wp.vec3(*beam_dir.astype(np.float32))
+        sun_single, ms_sun, sun_glow = self._water_sun(frame)
+        dev = self.device
+        sh.water_sun_glow1, sh.water_sun_glow3, sh.water_sky_glow1, sh.water_sky_glow3 = (
+            wp.array(x.astype(np.float32), dtype=wp.vec3, device=dev)
+            for x in (*sun_glow, *sky_glow))
         sh.water_sun_single = wp.array(sun_single.astype(np.float32), dtype=wp.vec3,
                                        device=self.device)
         sh.water_sky_single = wp.array(sky_single.astype(np.float32), dtype=wp.vec3,
