@@ -252,28 +252,20 @@ class ShadeParams:
     body_particle_g: wp.vec3
     """Henyey-Greenstein asymmetry of the particles per channel [1]."""
     water_extinction: wp.vec3
-    """c = a + b of the water per channel [1/m]: what single scattering's light decays with
-    (`water_radiance`)."""
-    water_molecular: wp.vec3
-    """b_w: scattering by the water itself per channel [1/m] (`water_radiance`)."""
+    """c'' = a + b_w + (1 - g^2) b_p per channel [1/m]: the delta-Eddington-scaled extinction
+    that single scattering's light and the view ray decay with (`water_radiance`)."""
     water_peak: wp.vec3
     """g^2 b_p: the particles' scattering into their forward peak per channel [1/m]
     (delta-Eddington's truncated part: `water_glow`)."""
-    water_peak_g: wp.vec3
-    """The particles' Henyey-Greenstein asymmetry g per channel [1] (`water_glow`)."""
     water_sun_glow1: wp.array2d(dtype=wp.vec3)
-    """The refracted sun's light spread by one forward-peak scattering, sum E_b p_HG(g)
-    [E0/sr] over the light's direction (`water_single_table` of `sun_light_in_water`)."""
+    """The refracted sun's light spread by one forward-peak scattering, sum E_b P(g) [E0/sr]
+    over the light's direction, P the peak's part of HG (`water_peak_table`)."""
     water_sun_glow3: wp.array2d(dtype=wp.vec3)
-    """... by three, p_HG(g^3) (`water_glow` interpolates in the mean order)."""
+    """... by three, of g^3 (`water_glow` interpolates in the mean order)."""
     water_sky_glow1: wp.array2d(dtype=wp.vec3)
     """The refracted sky's light spread by one forward-peak scattering [E0/sr]."""
     water_sky_glow3: wp.array2d(dtype=wp.vec3)
     """... by three."""
-    water_particle: wp.vec3
-    """b_p: scattering by the particles per channel [1/m] (`water_radiance`)."""
-    molecular_k: float
-    """The k of the molecular phase function 1 + k cos^2 psi (Morel 1974) [1]."""
     water_ms_sun: wp.vec3
     """Isotropic multiple-scattering source of the refracted sun just below the surface per
     unit E_0 (its irradiance on the horizontal under water) [1/(m sr)] (`water_radiance`)."""
@@ -484,10 +476,11 @@ def _column(j0: wp.vec3, k: wp.vec3, c: wp.vec3, z: float, w_y: float, t: float)
 
 
 @wp.func
-def _single_lookup(sh: ShadeParams, tab: wp.array2d(dtype=wp.vec3), w: wp.vec3):
-    """Bilinear lookup of a `water_single_table` toward the light direction ``w``."""
-    ne = tab.shape[0]
-    na = tab.shape[1]
+def _table_coord(sh: ShadeParams, w: wp.vec3):
+    """Where the light direction ``w`` falls in the `water_single_table` grid: (row, column,
+    their fractions), shared by every table of one direction."""
+    ne = sh.water_sun_single.shape[0]
+    na = sh.water_sun_single.shape[1]
     sx = sh.body_sun_w[0]
     sz = sh.body_sun_w[2]
     sl = wp.sqrt(sx * sx + sz * sz)
@@ -499,14 +492,28 @@ def _single_lookup(sh: ShadeParams, tab: wp.array2d(dtype=wp.vec3), w: wp.vec3):
     y = wp.acos(cos_phi) / wp.pi * float(na - 1)
     i = wp.min(int(x), ne - 2)
     j = wp.min(int(y), na - 2)
-    fx = x - float(i)
-    fy = y - float(j)
+    return wp.vec4(float(i), float(j), x - float(i), y - float(j))
+
+
+@wp.func
+def _table_at(tab: wp.array2d(dtype=wp.vec3), c: wp.vec4):
+    """Bilinear value of a `water_single_table` at `_table_coord` ``c``."""
+    i = int(c[0])
+    j = int(c[1])
+    fx = c[2]
+    fy = c[3]
     return (tab[i, j] * (1.0 - fy) + tab[i, j + 1] * fy) * (1.0 - fx) + (
         tab[i + 1, j] * (1.0 - fy) + tab[i + 1, j + 1] * fy) * fx
 
 
 @wp.func
 def water_radiance(sh: ShadeParams, z: float, w: wp.vec3, t: float):
+    """`_water_radiance_at` toward ``w`` (docstring there)."""
+    return _water_radiance_at(sh, z, w, t, _table_coord(sh, w))
+
+
+@wp.func
+def _water_radiance_at(sh: ShadeParams, z: float, w: wp.vec3, t: float, c: wp.vec4):
     """Path radiance in the water [E0/sr]: the light scattered toward the eye along t
     metres of a view ray that starts at depth z [m] and sees light travelling along ``w``
     (the reverse of the view direction; t = WATER_FAR for a ray that ends nowhere).
@@ -531,8 +538,8 @@ def water_radiance(sh: ShadeParams, z: float, w: wp.vec3, t: float):
     inv_k = 1.0 / wp.max(sh.water_mu_sky, 1.0e-3)
     ce = sh.water_extinction
     cq = sh.attenuation
-    single = _column(_single_lookup(sh, sh.water_sun_single, w), ce * inv_s, ce, z, w[1], t) + (
-        _column(_single_lookup(sh, sh.water_sky_single, w), ce * inv_k, ce, z, w[1], t))
+    single = _column(_table_at(sh.water_sun_single, c), ce * inv_s, ce, z, w[1], t) + (
+        _column(_table_at(sh.water_sky_single, c), ce * inv_k, ce, z, w[1], t))
     multiple = _column(wp.cw_mul(e_0, sh.water_ms_sun), cq * inv_s, cq, z, w[1], t) + _column(
         wp.cw_mul(sh.sky_irradiance, sh.water_ms_sky), cq * inv_k, cq, z, w[1], t)
     return single + multiple
@@ -562,7 +569,7 @@ def _glow_kind(sh: ShadeParams, one: wp.vec3, three: wp.vec3, z: float, mu: floa
 
 
 @wp.func
-def water_glow(sh: ShadeParams, z: float, w: wp.vec3):
+def water_glow(sh: ShadeParams, z: float, w: wp.vec3, c: wp.vec4):
     """The glow at depth z [m] toward the light direction ``w`` [E0/sr]: the light the
     particles scattered into their forward peak (delta-Eddington's truncated g^2 of b_p,
     which `water_radiance`'s scaled medium sends on with the light), spread about each
@@ -570,13 +577,14 @@ def water_glow(sh: ShadeParams, z: float, w: wp.vec3):
     close to HG of g^n (HG's Legendre moments multiply); n is Poisson of mean tau = g^2
     b_p z / mu, the light scattered at least once E exp(-c'' z / mu) (1 - exp(-tau)) with
     mean order n = tau / (1 - exp(-tau)), between the tables of g and g^3 (c'' the scaled
-    medium's extinction, mu the sun's cosine under water or the sky's mean cosine)."""
+    medium's extinction, mu the sun's cosine under water or the sky's mean cosine);
+    ``c`` = `_table_coord` of w."""
     mu_s = wp.max(sh.body_mu_sun, 1.0e-3)
     mu_k = wp.max(sh.water_mu_sky, 1.0e-3)
-    sun = _glow_kind(sh, _single_lookup(sh, sh.water_sun_glow1, w),
-                     _single_lookup(sh, sh.water_sun_glow3, w), z, mu_s)
-    sky = _glow_kind(sh, _single_lookup(sh, sh.water_sky_glow1, w),
-                     _single_lookup(sh, sh.water_sky_glow3, w), z, mu_k)
+    sun = _glow_kind(sh, _table_at(sh.water_sun_glow1, c), _table_at(sh.water_sun_glow3, c),
+                     z, mu_s)
+    sky = _glow_kind(sh, _table_at(sh.water_sky_glow1, c), _table_at(sh.water_sky_glow3, c),
+                     z, mu_k)
     return sun + sky
 
 
@@ -592,7 +600,8 @@ def water_view_below(sh: ShadeParams, eye_y: float, d: wp.vec3, t: float):
         if d[1] > 0.0:
             length = z / d[1]
     tr = _transmittance(sh.water_extinction, wp.min(length, WATER_FAR))
-    return tr, water_radiance(sh, z, -d, length) + water_glow(sh, z, -d)
+    c = _table_coord(sh, -d)
+    return tr, _water_radiance_at(sh, z, -d, length, c) + water_glow(sh, z, -d, c)
 
 
 @wp.func
@@ -1324,6 +1333,11 @@ class Renderer:
                 sun_w, molecular, particle, np.asarray(medium.particle_g, dtype=np.float64))
 
     @functools.cached_property
+    def _no_water_table(self):
+        """A 2 x 2 zero table for the in-water light's slots when the eye is above water."""
+        return wp.zeros((2, 2), dtype=wp.vec3, device=self.device)
+
+    @functools.cached_property
     def _water_column(self):
         """(b_w, b_p [1/m], k, the multiple-scattering sources of the sun and the sky
         [1/(m sr)]) of `water_radiance`: the isotropic source J exp(-c' z / mu) whose
@@ -1405,6 +1419,20 @@ class Renderer:
         self._water_sun_cache = (key, (table, ms_sun, glow))
         return table, ms_sun, glow
 
+    def _water_tables(self, frame: OceanFrame):
+        """(the sun's multiple-scattering source, the device tables of `water_radiance` and
+        `water_glow`: sun and sky single scattering, sun and sky glow of orders 1 and 3),
+        uploaded once per sea (`_water_sun`'s key)."""
+        table, ms_sun, sun_glow = self._water_sun(frame)
+        cached = getattr(self, "_water_tables_cache", None)
+        if cached is not None and cached[0] is table:
+            return ms_sun, cached[1]
+        sky_single, sky_glow = self._water_column[6], self._water_column[11]
+        arrays = tuple(wp.array(x.astype(np.float32), dtype=wp.vec3, device=self.device)
+                       for x in (table, sky_single, *sun_glow, *sky_glow))
+        self._water_tables_cache = (table, arrays)
+        return ms_sun, arrays
+
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
         w = cfg.water
@@ -1424,24 +1452,18 @@ class Renderer:
         sh.body_molecular = wp.vec3(*molecular.astype(np.float32))
         sh.body_particle = wp.vec3(*particle.astype(np.float32))
         sh.body_particle_g = wp.vec3(*g.astype(np.float32))
-        (b_w, b_p, _g, sh.molecular_k, _body_sun, ms_sky, sky_single, ce, peak,
-         g_peak, sh.water_mu_sky, sky_glow) = self._water_column
-        sh.water_extinction = wp.vec3(*ce.astype(np.float32))
-        sh.water_peak = wp.vec3(*peak.astype(np.float32))
-        sh.water_peak_g = wp.vec3(*g_peak.astype(np.float32))
-        sun_single, ms_sun, sun_glow = self._water_sun(frame)
-        dev = self.device
-        sh.water_sun_glow1, sh.water_sun_glow3, sh.water_sky_glow1, sh.water_sky_glow3 = (
-            wp.array(x.astype(np.float32), dtype=wp.vec3, device=dev)
-            for x in (*sun_glow, *sky_glow))
-        sh.water_sun_single = wp.array(sun_single.astype(np.float32), dtype=wp.vec3,
-                                       device=self.device)
-        sh.water_sky_single = wp.array(sky_single.astype(np.float32), dtype=wp.vec3,
-                                       device=self.device)
-        sh.water_molecular = wp.vec3(*b_w.astype(np.float32))
-        sh.water_particle = wp.vec3(*b_p.astype(np.float32))
-        sh.water_ms_sun = wp.vec3(*ms_sun.astype(np.float32))
-        sh.water_ms_sky = wp.vec3(*ms_sky.astype(np.float32))
+        if side < 0.0:  # the in-water light's tables (seconds on the host) when needed
+            (_b_w, _b_p, _g, _k, _body_sun, ms_sky, _sky, ce, peak, _g_peak,
+             sh.water_mu_sky, _sky_glow) = self._water_column
+            sh.water_extinction = wp.vec3(*ce.astype(np.float32))
+            sh.water_peak = wp.vec3(*peak.astype(np.float32))
+            ms_sun, tables = self._water_tables(frame)
+            sh.water_ms_sun = wp.vec3(*ms_sun.astype(np.float32))
+            sh.water_ms_sky = wp.vec3(*ms_sky.astype(np.float32))
+        else:
+            tables = (self._no_water_table,) * 6
+        (sh.water_sun_single, sh.water_sky_single, sh.water_sun_glow1, sh.water_sun_glow3,
+         sh.water_sky_glow1, sh.water_sky_glow3) = tables
         sh.body_sun_gain = wp.vec3(*np.asarray(sun_gain, dtype=np.float32))
         sh.body_sky_gain = wp.vec3(*np.asarray(sky_gain, dtype=np.float32))
         sh.seabed_albedo = wp.vec3(*w.seabed_albedo)
