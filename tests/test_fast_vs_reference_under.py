@@ -119,7 +119,12 @@ sky glow the low sun's ring / level / down were 0.68 / 0.80 / 0.99 (clear) and 0
 scaled medium's and its back-scattering added 10-20 % to the high sun's upwelling; without
 delta-Eddington scaling (plain quasi-single scattering, c' = a + b_b) Chl 1's sun region
 was 7x and the window 1.4x; single scattering with the full c and no glow left Chl 1's
-level views at 0.13-0.5."""
+level views at 0.13-0.5. Light scattered once by the peak as the exact single-scattering
+path integral of the unscattered beam (full HG, the beam decaying with c) beside the
+scaled medium's of the peak-scattered beam, the glow for orders 2 and more: with the view
+ray attenuated by c'' the low sun's ring read 0.94 / 1.04 (clear / Chl 1) but its sun
+region 1.78 / 4.40 and Chl 1's window 1.12-1.24; attenuated by c, every level view fell
+(high sun 0.65-0.91, low sun 0.53-0.82, sun region 1.60 / 2.11). Not kept."""
 
 
 def case_config(name: str):
