@@ -128,17 +128,27 @@ def _level_coord(lt: LobeTables, alpha: float, levels: int):
 
 
 @wp.func
-def rough_albedo(lt: LobeTables, mu: float, alpha: float) -> float:
-    """Directional albedo A(mu, alpha) of the rough water surface (bilinear)."""
-    levels = lt.albedo.shape[0]
-    m = lt.albedo.shape[1]
-    i0, fa = _level_coord(lt, alpha, levels)
+def albedo_lookup(albedo: wp.array2d(dtype=float), alpha_max: float, mu: float,
+                  alpha: float) -> float:
+    """Bilinear read of a directional-albedo table [level, j] (`rough_albedo_table`) at
+    cosine ``mu`` and Beckmann roughness ``alpha``."""
+    levels = albedo.shape[0]
+    m = albedo.shape[1]
+    xa = wp.sqrt(wp.clamp(alpha / alpha_max, 0.0, 1.0)) * float(levels - 1)
+    i0 = wp.min(int(xa), levels - 2)
+    fa = xa - float(i0)
     x = wp.sqrt(wp.clamp(mu, 0.0, 1.0)) * float(m - 1)
     j0 = wp.min(int(x), m - 2)
     fm = x - float(j0)
-    a0 = wp.lerp(lt.albedo[i0, j0], lt.albedo[i0, j0 + 1], fm)
-    a1 = wp.lerp(lt.albedo[i0 + 1, j0], lt.albedo[i0 + 1, j0 + 1], fm)
+    a0 = wp.lerp(albedo[i0, j0], albedo[i0, j0 + 1], fm)
+    a1 = wp.lerp(albedo[i0 + 1, j0], albedo[i0 + 1, j0 + 1], fm)
     return wp.lerp(a0, a1, fa)
+
+
+@wp.func
+def rough_albedo(lt: LobeTables, mu: float, alpha: float) -> float:
+    """Directional albedo A(mu, alpha) of the rough water surface (bilinear)."""
+    return albedo_lookup(lt.albedo, lt.alpha_max, mu, alpha)
 
 
 @wp.func
@@ -286,6 +296,33 @@ def rough_albedo_table(eta: float, alpha_max: float, samples: int,
 
 
 @wp.kernel
+def inside_fresnel_table(ior: float, alpha_max: float, samples: int,
+                         out: wp.array2d(dtype=float)):
+    """Fill ``out[level, j]`` with the mean Fresnel reflectance from inside the water
+    (relative IOR ``ior``, total internal reflection F = 1) over the facets of the
+    isotropic Beckmann lobe that an eye below sees at n.v = mu_j: samples x samples
+    stratified Gaussian slopes, each facet weighted by its projected area toward the eye
+    (v.m) / m.y (the visible-normal density over the slope density)."""
+    level, j = wp.tid()
+    mu = albedo_mu(j, out.shape[1])
+    alpha = level_alpha(level, out.shape[0], alpha_max)
+    v = wp.vec3(wp.sqrt(1.0 - mu * mu), -mu, 0.0)  # toward the eye, below
+    sigma = alpha * 0.70710678
+    acc = wp.float32(0.0)
+    wsum = wp.float32(0.0)
+    m_count = wp.where(level == 0, 1, samples)
+    for a in range(m_count):
+        for b in range(m_count):
+            m, cos_m = _lobe_sample(a, b, m_count, sigma)
+            vm = -wp.dot(v, m)
+            if vm > 0.0:
+                w = vm / cos_m
+                acc += w * brdf.fresnel_dielectric(-vm, ior)
+                wsum += w
+    out[level, j] = acc / wp.max(wsum, 1.0e-20)
+
+
+@wp.kernel
 def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), eta: float, alpha_max: float,
                     samples: int, level0: int, out: wp.array3d(dtype=wp.vec3)):
     """Fill ``out[level0 + k, j, i]`` with the lobe-mean sky radiance (module docstring)."""
@@ -353,6 +390,20 @@ def _glitter_kernel(n: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
 # ----------------------------------------------------------------------------- host
 
 
+def build_albedo_table(eta: float, device="cpu", *, levels: int = LOBE_LEVELS,
+                       mu_count: int = ALBEDO_MU, alpha_max: float = ALPHA_MAX,
+                       samples: int = ALBEDO_SAMPLES, inside: bool = False) -> wp.array:
+    """The directional albedo [level, j] of a rough interface of relative IOR ``eta``
+    (`rough_albedo_table`; read with `albedo_lookup`), or with ``inside`` the mean
+    Fresnel from inside the water of IOR ``eta`` over the visible facets
+    (`inside_fresnel_table`: total internal reflection F = 1, no masking)."""
+    albedo = wp.empty((levels, mu_count), dtype=float, device=device)
+    kernel = inside_fresnel_table if inside else rough_albedo_table
+    wp.launch(kernel, dim=(levels, mu_count),
+              inputs=[float(eta), float(alpha_max), int(samples), albedo], device=device)
+    return albedo
+
+
 def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
                       elevations: int = LOBE_ELEVATIONS, azimuths: int = LOBE_AZIMUTHS,
                       levels: int = LOBE_LEVELS,
@@ -369,11 +420,9 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
     lt = LobeTables()
     lt.alpha_max = float(alpha_max)
     lt.radiance = sky_table
-    lt.albedo = wp.empty((levels, mu_count), dtype=float, device=device)
+    lt.albedo = build_albedo_table(eta, device, levels=levels, mu_count=mu_count,
+                                   alpha_max=alpha_max, samples=albedo_samples)
     lt.sky = wp.empty((levels, elevations, azimuths), dtype=wp.vec3, device=device)
-    wp.launch(rough_albedo_table, dim=(levels, mu_count),
-              inputs=[float(eta), float(alpha_max), int(albedo_samples), lt.albedo],
-              device=device)
     parts = 1 if device.is_cuda else max(1, min(int(threads), levels))
     bounds = np.linspace(0, levels, parts + 1).round().astype(int)
 
@@ -446,6 +495,7 @@ def sun_slope_variance(angular_radius: float) -> float:
 
 
 __all__ = ["ALPHA_MAX", "LOBE_AZIMUTHS", "LOBE_ELEVATIONS", "LOBE_LEVELS", "LobeTables",
+           "albedo_lookup", "build_albedo_table",
            "build_lobe_tables", "glitter", "glitter_np", "lobe_direction", "lookup_np",
            "reflected_sky", "reflected_sky_np", "rough_albedo", "rough_sky",
            "sun_slope_variance", "view_alpha"]

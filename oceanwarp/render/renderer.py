@@ -103,7 +103,7 @@ A camera under the water (`water_view_below`, `water_below_terms`) sees:
   mu) spread about the beam as HG of g^n; what comes straight through from the sun is
   then exp(-c t) (c = a + b).
 - The surface from below through the lobe of the unresolved slopes (`surface_below_terms`:
-  a 5 x 5 Gauss-Hermite rule over the slopes, the exact Fresnel from inside): Snell's
+  the lobe's albedo from inside, pre-integrated, exact Fresnel and TIR): Snell's
   window n^2 (1 - F) x the sky refracted out (radiance in water is n^2 that in air),
   the water's light reflected, totally beyond the critical angle asin(1 / n), and the
   sun through the rough BTDF (Walter et al. 2007), all seen through exp(-c'' t).
@@ -186,13 +186,9 @@ WATER_TABLE_ZENITHS = 65
 light direction's angle from the zenith over [0, pi]."""
 WATER_TABLE_AZIMUTHS = 33
 """Columns, uniform in the azimuth from the refracted sun's over [0, pi]."""
-GH5_X1 = wp.constant(1.3556261799742659)
-GH5_X2 = wp.constant(2.8569700138728056)
-"""Nodes of the 5-point Gauss-Hermite rule of a standard normal variable (0, +-x1, +-x2)
-(`surface_below_terms`) [1]."""
-GH5_W0 = wp.constant(0.5333333333333333)
-GH5_W1 = wp.constant(0.2220759220056126)
-GH5_W2 = wp.constant(0.011257411327720691)
+WINDOW_EDGE_Y = wp.constant(0.01)
+"""Elevation (sine) of the sky direction read through facets at the edge of Snell's
+window, where the mean facet's refraction grazes or fails [1]."""
 """... and its weights (numpy.polynomial.hermite_e.hermegauss(5), normalised) [1]."""
 
 
@@ -222,6 +218,10 @@ class ShadeParams:
     """(var_xx, var_zz, cov_xz) of the slopes above each k of the variance grid [1]."""
     lobes: lobes.LobeTables
     """The pre-integrated reflection of the sky by the rough surface (`lobes`)."""
+    albedo_below: wp.array2d(dtype=float)
+    """The rough surface's mean Fresnel over its visible facets seen from inside the water
+    (total internal reflection F = 1; `lobes.inside_fresnel_table`), for an eye under
+    water; a 2 x 2 placeholder above."""
     blocking: wp.array(dtype=wp.vec3)
     """Far-sea factor of the reflected sky per view elevation: the resolved waves' own
     visible faces and the next crests blocking their reflections (`blocking`) [1]."""
@@ -605,66 +605,45 @@ def water_view_below(sh: ShadeParams, eye_y: float, d: wp.vec3, t: float):
 
 
 @wp.func
-def _hermite_node(i: int):
-    """(node, weight) i of the 5-point Gauss-Hermite rule of a standard normal variable
-    (probabilists' weight exp(-x^2 / 2), weights summing to 1)."""
-    x = wp.float32(0.0)
-    w = wp.float32(GH5_W0)
-    if i == 0 or i == 4:
-        x = GH5_X2
-        w = GH5_W2
-    elif i == 1 or i == 3:
-        x = GH5_X1
-        w = GH5_W1
-    if i < 2:
-        x = -x
-    return x, w
-
-
-@wp.func
 def surface_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), n: wp.vec3,
                         cov: wp.vec3, v: wp.vec3, z: float):
     """(reflection, transmission of the sky, of the sun) of the surface seen from below
     [E0/sr], ``n`` the filtered normal (up), ``v`` toward the eye (down), z the depth of
-    the point [m], through the Beckmann lobe of the unresolved slopes ``cov`` (world slope
-    covariance, added in slope space to n's slopes as `brdf.beckmann_d_slope_space`): a
-    5 x 5 Gauss-Hermite product rule over the Gaussian slopes (along their Cholesky axes),
-    each facet weighted by its visible projected area (v.m) / m.y, with the exact Fresnel
-    F from inside: the lobe's mean F times the water's radiance toward the mirror
-    direction of n (`water_radiance`, smooth in direction; total internal reflection where
-    F = 1) and per facet (1 - F) n^2 times the sky refracted out (radiance in water is n^2
-    that in air; near the critical angle the facets tilted toward the eye open the window,
-    which the rule's outer nodes at 2.9 sigma resolve). The sun: the rough dielectric BTDF
-    (Walter et al. 2007, eq. 21) of the slope-space lobe widened by the sun disk,
-    E_sun (i.h) |o.h| n^2 (1 - F) G2 D / (|o.n| (i.h + n o.h)^2)."""
-    sn_x = -n[0] / n[1]
-    sn_z = -n[2] / n[1]
-    l00 = wp.sqrt(wp.max(cov[0], 0.0))
-    l10 = wp.where(l00 > 0.0, cov[2] / wp.max(l00, 1.0e-12), 0.0)
-    l11 = wp.sqrt(wp.max(cov[1] - l10 * l10, 0.0))
+    the point [m], through the Beckmann lobe of the unresolved slopes ``cov``: the lobe's
+    mean Fresnel from inside over its visible facets F_lobe (exact Fresnel, total internal
+    reflection F = 1; pre-integrated in ``sh.albedo_below``, anchored to the point Fresnel
+    at alpha = 0) times the water's radiance toward the mirror direction of n
+    (`water_radiance`, smooth in direction), and (1 - F_lobe) n^2 times the sky refracted
+    out (radiance in water is n^2 that in air) in the mean facet's refracted direction,
+    or at the window's edge in the horizon of the view's azimuth, where the facets tilted
+    toward the eye still open the window. (A 5 x 5 Gauss-Hermite rule over the slopes,
+    the first version, drew five stepped copies of the window's edge.) The sun: the
+    rough dielectric BTDF (Walter et al. 2007, eq. 21) of the slope-space lobe widened
+    by the sun disk, E_sun (i.h) |o.h| n^2 (1 - F) G2 D / (|o.n| (i.h + n o.h)^2)."""
+    # The lobe's mean Fresnel from inside, pre-integrated (`albedo_below`) and anchored
+    # to the exact point Fresnel at alpha = 0; the sky through the facets that transmit,
+    # read in the mean facet's refracted direction (at the critical angle: the horizon
+    # in the view's azimuth, where the tilted facets open the window).
     eta2 = sh.ior * sh.ior
-    trans = wp.vec3(0.0)
-    f_mean = wp.float32(0.0)
-    wsum = wp.float32(0.0)
-    for a in range(5):
-        xa, wa = _hermite_node(a)
-        for b in range(5):
-            xb, wb = _hermite_node(b)
-            m = wp.normalize(wp.vec3(-(sn_x + l00 * xa), 1.0, -(sn_z + l10 * xa + l11 * xb)))
-            vm = -wp.dot(v, m)
-            if vm > 0.0:
-                wgt = wa * wb * vm / m[1]
-                wsum += wgt
-                f = brdf.fresnel_dielectric(-vm, sh.ior)
-                f_mean += wgt * f
-                wt, ok = brdf.refract(v, m, sh.ior)
-                if ok and wt[1] > 0.0:
-                    trans += sky_lookup(sky_table, wt) * (wgt * (1.0 - f) * eta2)
-    inv = 1.0 / wp.max(wsum, 1.0e-12)
-    trans = trans * inv
+    mu = wp.clamp(-wp.dot(v, n), 0.0, 1.0)
+    alpha = wp.sqrt(wp.max(cov[0] + cov[1], 0.0))
+    am = sh.lobes.alpha_max
+    f_mean = brdf.fresnel_dielectric(-mu, sh.ior) + (
+        lobes.albedo_lookup(sh.albedo_below, am, mu, alpha)
+        - lobes.albedo_lookup(sh.albedo_below, am, mu, 0.0))
+    f_mean = wp.clamp(f_mean, 0.0, 1.0)
+    wt, ok = brdf.refract(v, n, sh.ior)
+    out_dir = wt
+    if not ok or wt[1] <= WINDOW_EDGE_Y:
+        hz = wp.vec3(-v[0], 0.0, -v[2])
+        hl2 = wp.length(hz)
+        out_dir = wp.vec3(0.0, 1.0, 0.0)
+        if hl2 > 0.0:
+            out_dir = wp.normalize(hz * (1.0 / hl2) + wp.vec3(0.0, WINDOW_EDGE_Y, 0.0))
+    trans = sky_lookup(sky_table, out_dir) * ((1.0 - f_mean) * eta2)
     r = brdf.reflect(v, -n)
     far = wp.where(r[1] < 0.0, WATER_FAR, 0.0)
-    refl = water_radiance(sh, z, -r, far) * (f_mean * inv)
+    refl = water_radiance(sh, z, -r, far) * f_mean
     # The sun through the lobe.
     sun = wp.vec3(0.0)
     i = sh.sun_dir
@@ -1419,6 +1398,17 @@ class Renderer:
         self._water_sun_cache = (key, (table, ms_sun, glow))
         return table, ms_sun, glow
 
+    def _below_albedo(self, side: float) -> wp.array:
+        """`ShadeParams.albedo_below`: built once, when the eye is first under water."""
+        cached = getattr(self, "_albedo_below", None)
+        if side < 0.0 and (cached is None or cached.shape[1] < 3):
+            cached = lobes.build_albedo_table(float(self.cfg.water.ior), self.device,
+                                              inside=True)
+        elif cached is None:
+            cached = wp.zeros((2, 2), dtype=float, device=self.device)
+        self._albedo_below = cached
+        return cached
+
     def _water_tables(self, frame: OceanFrame):
         """(the sun's multiple-scattering source, the device tables of `water_radiance` and
         `water_glow`: sun and sky single scattering, sun and sky glow of orders 1 and 3),
@@ -1470,6 +1460,7 @@ class Renderer:
         sh.alpha = float(w.roughness)
         sh.slope_cov = self._slope_cov
         sh.lobes = self.lobes
+        sh.albedo_below = self._below_albedo(side)
         sh.blocking = self._blocking
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
         sh.attenuation = wp.vec3(*attenuation.astype(np.float32))
