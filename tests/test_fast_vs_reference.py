@@ -44,13 +44,16 @@ MIN_PIXELS = 12
 """Regions with fewer pixels than this are not compared (too few to average)."""
 TOLERANCE = 0.10
 """#14: every region's mean within 10 % of the reference."""
-SPP = 16
-"""Reference paths per pixel in the test (region means move by < 1 % from 16 to 64 where
-the sun is not reached by inter-reflections; where it is, up to 12 %: see BORDERLINE)."""
+SPP = 64
+"""Reference paths per pixel in the test. At 16 the reference's own noise was +-5 % of a
+region where the sun is reached through inter-reflections or the body (BORDERLINE's
+docstring: single pixels 10-50x the region's median), which decided the cells at the 10 %
+edge; 64 costs about a minute more on two cores."""
 KNOWN = {
-    # (case, region): fast / reference measured at 16 spp (CPU), and why it is not met.
-    ("into_sun", "glint_halo"): "0.87: the filtered normal + unresolved lobe (GLINT_GAP)",
-    ("storm_low_sun", "foreground"): "1.18 (25 pixels; 1.24 against 80 reference paths): the "
+    # (case, region): fast / reference measured at 64 spp (CPU), and why it is not met.
+    ("into_sun", "glint_halo"): "0.89 (0.87 at 16 spp, before the slope-space lobe): the "
+                                "filtered normal + unresolved lobe (GLINT_GAP)",
+    ("storm_low_sun", "foreground"): "1.30 (25 pixels; 1.18 at 16 spp): the "
                                      "2.5-3 sigma skirt of the glint, 99 % reflected hazy-sky "
                                      "aureole; the fast reflection equals the unblocked first "
                                      "reflection of the frame's exact normals (1.02), the "
@@ -93,18 +96,17 @@ disk, the choppy surface's slope statistics (Gaussian within 4 % of the mass per
 It grows with the lobe's share: render.normal_filter 0.5 / 1 / 2 gives 0.95 / 0.93 / 0.89.
 What of the filtered-normal + lobe model spreads the halo is not found yet."""
 BORDERLINE = {
-    ("into_sun", "horizon"): "0.91; 1.03 against 64 other paths, 1.00 against 80: the "
-                             "reference's noise at 16 spp",
-    ("across_high_sun", "foreground"): "0.90; 0.96 against 64 other paths, 0.95 against 80",
-    ("away_low_sun", "foreground"): "0.91; 0.93 against 64 other paths and against 80",
-    ("storm_low_sun", "mid_sea"): "0.92; 0.92 against 80 paths (1.01 before the blocking "
-                                  "table)",
+    ("storm_low_sun", "glint_halo"): "1.10 at 64 spp (1.08 at 16): the glint's aureole "
+                                     "skirt, as the storm's foreground (KNOWN)",
 }
-"""Regions measured at the 10 % edge. The test's reference (seed 3, 16 paths a pixel) is
-noisy where the sun is reached through inter-reflections or the body: single pixels read
-10-50x the region's median (across, foreground: the top 1 % of pixels hold 9 % of the
-mean), so seeds 1, 2, 3, 4 at 16 spp read the across foreground 0.97, 0.98, 0.90, 0.99
-and seed 11 at 64 spp 0.96; the numbers "against 80" pool seed 3 (16) and seed 11 (64).
+"""Regions measured at the 10 % edge. Measured at 16 paths a pixel the into-sun horizon
+(0.91), the across and away foregrounds (0.90, 0.91) and the storm's mid sea (0.92) were
+here too; at 64 they read 1.03, 0.94, 0.92 and 0.93 and are plain tests. The reference at
+16 paths a pixel (seed 3) is noisy where the sun is reached through inter-reflections or
+the body: single pixels read 10-50x the region's median (across, foreground: the top 1 %
+of pixels hold 9 % of the mean), so seeds 1, 2, 3, 4 at 16 spp read the across foreground
+0.97, 0.98, 0.90, 0.99 and seed 11 at 64 spp 0.96; the numbers "against 80" pool seed 3
+(16) and seed 11 (64).
 
 Where the sky reflection goes (brute force on the frame, 8 x 8 sub-rays a pixel hitting
 the fast path's march surface, each reflecting the sky about its exact normal through the
@@ -186,9 +188,13 @@ def measure(name: str, spp: int = 32, device: str = "cpu") -> dict[str, tuple[in
     masks = regions(cfg, fast, frame)
     ref = reference.render_reference(cfg, frame, 0.0, spp=spp, seed=3,
                                      device=device).astype(np.float64)
+    return region_means(img, ref, masks)
+
+
+def region_means(img: np.ndarray, ref: np.ndarray, masks: dict) -> dict:
+    """Region -> (pixels, mean luminance of ``img``, of ``ref``) for each mask."""
     out = {}
-    for region in REGIONS:
-        m = masks[region]
+    for region, m in masks.items():
         n = int(m.sum())
         a = float(img[m].mean(axis=0) @ LUM) if n else float("nan")
         b = float(ref[m].mean(axis=0) @ LUM) if n else float("nan")
@@ -196,28 +202,36 @@ def measure(name: str, spp: int = 32, device: str = "cpu") -> dict[str, tuple[in
     return out
 
 
+def region_param(name, region, known: dict, borderline: dict):
+    """The test parameter of a (case, region): a strict xfail where ``known`` says it
+    misses #14's 10 %, a non-strict one where ``borderline`` says it is at the edge."""
+    key = (name, region)
+    if key in known:
+        return pytest.param(name, region, marks=pytest.mark.xfail(
+            strict=True, reason=f"fast / reference {known[key]} (#14's 10 % not met)"))
+    if key in borderline:
+        return pytest.param(name, region, marks=pytest.mark.xfail(
+            strict=False, reason=f"fast / reference {borderline[key]}, at the 10 % edge"))
+    return pytest.param(name, region)
+
+
+def check_region(entry, region: str) -> None:
+    """Skip a region with too few pixels, else assert its fast / reference within 10 %."""
+    n, a, b = entry
+    if n < MIN_PIXELS:
+        pytest.skip(f"{region}: {n} pixels in this view")
+    assert a / b == pytest.approx(1.0, abs=TOLERANCE), f"fast / reference {a / b:.3f} ({n} px)"
+
+
 @functools.cache
 def measured(name: str):
     return measure(name, SPP)
 
 
-def _param(name, region):
-    key = (name, region)
-    if key in KNOWN:
-        return pytest.param(name, region, marks=pytest.mark.xfail(
-            strict=True, reason=f"fast / reference {KNOWN[key]} (#14's 10 % not met)"))
-    if key in BORDERLINE:
-        return pytest.param(name, region, marks=pytest.mark.xfail(
-            strict=False, reason=f"fast / reference {BORDERLINE[key]}, at the 10 % edge"))
-    return pytest.param(name, region)
-
-
-@pytest.mark.parametrize("name,region", [_param(c, r) for c in sorted(CASES) for r in REGIONS])
+@pytest.mark.parametrize("name,region", [region_param(c, r, KNOWN, BORDERLINE)
+                                         for c in sorted(CASES) for r in REGIONS])
 def test_region_mean_agrees_with_the_reference(name, region):
-    n, a, b = measured(name)[region]
-    if n < MIN_PIXELS:
-        pytest.skip(f"{region}: {n} pixels in this view")
-    assert a / b == pytest.approx(1.0, abs=TOLERANCE), f"fast / reference {a / b:.3f} ({n} px)"
+    check_region(measured(name)[region], region)
 
 
 def main() -> None:
@@ -226,10 +240,15 @@ def main() -> None:
     ap.add_argument("--spp", type=int, default=32)
     ap.add_argument("cases", nargs="*", default=sorted(CASES))
     args = ap.parse_args()
-    print("| case | " + " | ".join(REGIONS) + " |")
-    print("|---|" + "---|" * len(REGIONS))
-    for name in args.cases:
-        rows = measure(name, args.spp, args.device)
+    print_table(args.cases, REGIONS, lambda name: measure(name, args.spp, args.device))
+
+
+def print_table(cases, regions, measure_case) -> None:
+    """The README's markdown table: fast / reference (pixels) per case and region."""
+    print("| case | " + " | ".join(regions) + " |")
+    print("|---|" + "---|" * len(regions))
+    for name in cases:
+        rows = measure_case(name)
         cells = [f"{a / b:.2f} ({n})" if n >= MIN_PIXELS else f"- ({n})"
                  for n, a, b in rows.values()]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)

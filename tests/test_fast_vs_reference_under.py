@@ -41,6 +41,11 @@ from oceanwarp.ocean.simulate import OceanSimulation  # noqa: E402
 from oceanwarp.render import camera, march, reference  # noqa: E402
 from oceanwarp.render.renderer import Renderer  # noqa: E402
 
+try:  # under pytest (tests is a package), and as a script from tests/
+    from .test_fast_vs_reference import check_region, print_table, region_means, region_param
+except ImportError:
+    from test_fast_vs_reference import check_region, print_table, region_means, region_param
+
 W, H = 96, 54
 LUM = np.array([0.2126, 0.7152, 0.0722])
 COMMON = [f"render.width={W}", f"render.height={H}", "sky.aerial_perspective=false",
@@ -59,10 +64,6 @@ CASES = {
     "level_low_chl1": ("configs/ci/underwater.yaml", [*LEVEL, "sun.elevation=10.0", CHL1]),
 }
 REGIONS = ("window", "ring", "level", "down", "sun")
-MIN_PIXELS = 12
-"""Regions with fewer pixels than this are not compared (too few to average)."""
-TOLERANCE = 0.10
-"""#14: every region's mean within 10 % of the reference."""
 SPP = 64
 """Reference paths per pixel in the test."""
 EDGE_DEG = 5.0
@@ -165,14 +166,7 @@ def measure(name: str, spp: int = SPP, device: str = "cpu", seed: int = 3,
     masks = regions(cfg, fast)
     ref = reference.render_reference(cfg, frame, 0.0, spp=spp, seed=seed,
                                      device=device).astype(np.float64)
-    out = {}
-    for region in REGIONS:
-        m = masks[region]
-        count = int(m.sum())
-        a = float(img[m].mean(axis=0) @ LUM) if count else float("nan")
-        b = float(ref[m].mean(axis=0) @ LUM) if count else float("nan")
-        out[region] = (count, a, b)
-    return out
+    return region_means(img, ref, {r: masks[r] for r in REGIONS})
 
 
 @functools.cache
@@ -180,23 +174,10 @@ def measured(name: str):
     return measure(name, SPP)
 
 
-def _param(name, region):
-    key = (name, region)
-    if key in KNOWN:
-        return pytest.param(name, region, marks=pytest.mark.xfail(
-            strict=True, reason=f"fast / reference {KNOWN[key]} (#14's 10 % not met)"))
-    if key in BORDERLINE:
-        return pytest.param(name, region, marks=pytest.mark.xfail(
-            strict=False, reason=f"fast / reference {BORDERLINE[key]}, at the 10 % edge"))
-    return pytest.param(name, region)
-
-
-@pytest.mark.parametrize("name,region", [_param(c, r) for c in sorted(CASES) for r in REGIONS])
+@pytest.mark.parametrize("name,region", [region_param(c, r, KNOWN, BORDERLINE)
+                                         for c in sorted(CASES) for r in REGIONS])
 def test_region_mean_agrees_with_the_reference(name, region):
-    n, a, b = measured(name)[region]
-    if n < MIN_PIXELS:
-        pytest.skip(f"{region}: {n} pixels in this view")
-    assert a / b == pytest.approx(1.0, abs=TOLERANCE), f"fast / reference {a / b:.3f} ({n} px)"
+    check_region(measured(name)[region], region)
 
 
 # ----------------------------------------------------------------------------- physics
@@ -305,13 +286,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("cases", nargs="*", default=sorted(CASES))
     args = ap.parse_args()
-    print("| case | " + " | ".join(REGIONS) + " |")
-    print("|---|" + "---|" * len(REGIONS))
-    for name in args.cases:
-        rows = measure(name, args.spp, args.device, args.seed)
-        cells = [f"{a / b:.2f} ({n})" if n >= MIN_PIXELS else f"- ({n})"
-                 for n, a, b in rows.values()]
-        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+    print_table(args.cases, REGIONS,
+                lambda name: measure(name, args.spp, args.device, args.seed))
 
 
 if __name__ == "__main__":
