@@ -120,9 +120,9 @@ def albedo_mu(j: int, count: int) -> float:
 
 
 @wp.func
-def _level_coord(lt: LobeTables, alpha: float, levels: int):
-    """(lower level, weight of the upper) of ``alpha`` between the table's levels."""
-    x = wp.sqrt(wp.clamp(alpha / lt.alpha_max, 0.0, 1.0)) * float(levels - 1)
+def _level_coord(alpha_max: float, alpha: float, levels: int):
+    """(lower level, weight of the upper) of ``alpha`` between a table's levels."""
+    x = wp.sqrt(wp.clamp(alpha / alpha_max, 0.0, 1.0)) * float(levels - 1)
     i0 = wp.min(int(x), levels - 2)
     return i0, x - float(i0)
 
@@ -134,9 +134,7 @@ def albedo_lookup(albedo: wp.array2d(dtype=float), alpha_max: float, mu: float,
     cosine ``mu`` and Beckmann roughness ``alpha``."""
     levels = albedo.shape[0]
     m = albedo.shape[1]
-    xa = wp.sqrt(wp.clamp(alpha / alpha_max, 0.0, 1.0)) * float(levels - 1)
-    i0 = wp.min(int(xa), levels - 2)
-    fa = xa - float(i0)
+    i0, fa = _level_coord(alpha_max, alpha, levels)
     x = wp.sqrt(wp.clamp(mu, 0.0, 1.0)) * float(m - 1)
     j0 = wp.min(int(x), m - 2)
     fm = x - float(j0)
@@ -186,7 +184,7 @@ def rough_sky(lt: LobeTables, r: wp.vec3, alpha: float):
     """Lobe-mean sky radiance around the reflection direction ``r`` (y >= 0) for a lobe
     of Beckmann roughness ``alpha`` (trilinear in the table)."""
     levels = lt.sky.shape[0]
-    i0, fa = _level_coord(lt, alpha, levels)
+    i0, fa = _level_coord(lt.alpha_max, alpha, levels)
     ne = lt.sky.shape[1]
     na = lt.sky.shape[2]
     x = wp.sqrt(wp.clamp(r[1] / wp.max(wp.length(r), 1.0e-20), 0.0, 1.0)) * float(ne - 1)

@@ -1398,16 +1398,15 @@ class Renderer:
         self._water_sun_cache = (key, (table, ms_sun, glow))
         return table, ms_sun, glow
 
-    def _below_albedo(self, side: float) -> wp.array:
-        """`ShadeParams.albedo_below`: built once, when the eye is first under water."""
-        cached = getattr(self, "_albedo_below", None)
-        if side < 0.0 and (cached is None or cached.shape[1] < 3):
-            cached = lobes.build_albedo_table(float(self.cfg.water.ior), self.device,
-                                              inside=True)
-        elif cached is None:
-            cached = wp.zeros((2, 2), dtype=float, device=self.device)
-        self._albedo_below = cached
-        return cached
+    @functools.cached_property
+    def _inside_fresnel(self):
+        """`ShadeParams.albedo_below` of an eye under water, built on first use."""
+        return lobes.build_albedo_table(float(self.cfg.water.ior), self.device, inside=True)
+
+    @functools.cached_property
+    def _no_inside_fresnel(self):
+        """A 2 x 2 zero table for `ShadeParams.albedo_below` when the eye is above water."""
+        return wp.zeros((2, 2), dtype=float, device=self.device)
 
     def _water_tables(self, frame: OceanFrame):
         """(the sun's multiple-scattering source, the device tables of `water_radiance` and
@@ -1460,7 +1459,7 @@ class Renderer:
         sh.alpha = float(w.roughness)
         sh.slope_cov = self._slope_cov
         sh.lobes = self.lobes
-        sh.albedo_below = self._below_albedo(side)
+        sh.albedo_below = self._inside_fresnel if side < 0.0 else self._no_inside_fresnel
         sh.blocking = self._blocking
         sh.absorption = wp.vec3(*absorption.astype(np.float32))
         sh.attenuation = wp.vec3(*attenuation.astype(np.float32))
