@@ -51,9 +51,14 @@ docstring: single pixels 10-50x the region's median), which decided the cells at
 edge; 64 costs about a minute more on two cores."""
 KNOWN = {
     # (case, region): fast / reference measured at 64 spp (CPU), and why it is not met.
-    ("into_sun", "glint_halo"): "0.89 (0.87 at 16 spp, before the slope-space lobe): the "
-                                "filtered normal + unresolved lobe (GLINT_GAP)",
-    ("storm_low_sun", "foreground"): "1.30 (25 pixels; 1.18 at 16 spp): the "
+    ("into_sun", "glint_halo"): "0.89 (0.87 at 16 spp, before the slope-space lobe; 0.89 "
+                                "with the lobe carried by the Jacobian): the filtered "
+                                "normal + unresolved lobe (GLINT_GAP)",
+    ("storm_low_sun", "glint_halo"): "1.12 (1.10 before the lobe was carried by the "
+                                     "Jacobian, 1.08 at 16 spp): the glint's aureole "
+                                     "skirt, as the storm's foreground",
+    ("storm_low_sun", "foreground"): "1.24 (25 pixels; 1.30 before the lobe was carried by "
+                                     "the Jacobian, 1.18 at 16 spp): the "
                                      "2.5-3 sigma skirt of the glint, 99 % reflected hazy-sky "
                                      "aureole; the fast reflection equals the unblocked first "
                                      "reflection of the frame's exact normals (1.02), the "
@@ -94,11 +99,29 @@ but so does the reference's bilinear grid; k_cut x 0.5 / x 2 moves the halo only
 0.91 / 0.94), shadowing (< 1 %), Smith masking (Lambda < 1e-3 at these views), the sun
 disk, the choppy surface's slope statistics (Gaussian within 4 % of the mass per bin).
 It grows with the lobe's share: render.normal_filter 0.5 / 1 / 2 gives 0.95 / 0.93 / 0.89.
+Since then, measured and ruled out or kept:
+- The lobe's ripples ride on the resolved waves, whose displacement crowds them on the
+  crests: their world slopes are A^-1 g (`sampling.world_slope_covariance`, now in both
+  paths). With it in the fast path alone the core read 0.97, but the reference's own
+  lobe above the grid moved its core by +3.5 %: both together core 0.93, halo 0.89 (and
+  the 10x zoom of the glint 1.06 -> 1.05, ocean.resolution 512 / 256 1.02 -> 1.01).
+- choppiness 0 (same seed, 32 paths): core 0.97, halo 0.91 (0.93 / 0.89 choppy).
+- The lobe's variance taken from the surface itself rather than the spectrum: the frame's
+  bilinear grids hold 0.0327 of slope variance (0.0055 of it above the finest Nyquist,
+  the lobe's part) where the spectrum says 0.0397 (the grids' band limits and bilinear
+  interpolation). A table of what the pyramid's trilinear filter really removes at each
+  footprint (so that filtered normal + lobe = the surface's own variance at every
+  distance; LEAN's bookkeeping) left core and halo at 0.93 / 0.89 and moved the horizon
+  band 1.05 -> 0.89: not kept. Narrowing the spectrum's lobe by 0.8 everywhere below the
+  grid's Nyquist gave core 0.99, halo 0.91, horizon 1.11: the fast glint wants a
+  narrower distribution than the surface's own variance gives it.
+- Exact visible transect samples (5 cm) of the frame toward the sun against the lobe of
+  the whole spectrum about the up normal, sun glitter per view elevation: 1.19 at 1 deg,
+  1.16 at 6, 1.15 at 11, 1.26 at 17, 1.32 at 27 deg (the projected-area weights without
+  occlusion give 1.05-1.32: most of it is the spectrum's larger variance, the rest the
+  visible faces leaning toward the eye at grazing views).
 What of the filtered-normal + lobe model spreads the halo is not found yet."""
-BORDERLINE = {
-    ("storm_low_sun", "glint_halo"): "1.10 at 64 spp (1.08 at 16): the glint's aureole "
-                                     "skirt, as the storm's foreground (KNOWN)",
-}
+BORDERLINE: dict[tuple[str, str], str] = {}
 """Regions measured at the 10 % edge. Measured at 16 paths a pixel the into-sun horizon
 (0.91), the across and away foregrounds (0.90, 0.91) and the storm's mid sea (0.92) were
 here too; at 64 they read 1.03, 0.94, 0.92 and 0.93 and are plain tests. The reference at
@@ -250,7 +273,7 @@ def print_table(cases, regions, measure_case) -> None:
     for name in cases:
         rows = measure_case(name)
         cells = [f"{a / b:.2f} ({n})" if n >= MIN_PIXELS else f"- ({n})"
-                 for n, a, b in rows.values()]
+                 for n, a, b in (rows[r] for r in regions)]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
 
 

@@ -74,23 +74,24 @@ LOW_SUN = ("the water's own light under a low sun is kept too close to the refra
            "sun's direction (FORWARD_GAP)")
 KNOWN = {
     # (case, region): fast / reference at SPP paths (seed 3); [pooled: against 256 other
-    # paths, seeds 3 and 7 at 128]; and why it is not met.
-    ("level_low_chl1", "ring"): f"0.77 [0.80]: {LOW_SUN}",
-    ("level_low_chl1", "level"): f"0.61 [0.61]: {LOW_SUN}",
-    ("level_low_chl1", "down"): f"0.75 [0.64]: {LOW_SUN}",
-    ("level_low_chl1", "sun"): f"2.30 [2.24]: {LOW_SUN}",
-    ("level_low_clear", "ring"): f"0.72 [0.71]: {LOW_SUN}",
-    ("level_low_clear", "level"): f"0.77 [0.75]: {LOW_SUN}",
+    # paths, seeds 3 and 7 at 128, measured before the lobe was carried by the surface's
+    # Jacobian (`sampling.world_slope_covariance`), which moved level_low_clear's sun from
+    # 1.16 to 1.05 and window_clear's level from 1.12 to 1.02 (now plain tests)]; and why
+    # it is not met.
+    ("level_low_chl1", "ring"): f"0.73 [0.80]: {LOW_SUN}",
+    ("level_low_chl1", "level"): f"0.60 [0.61]: {LOW_SUN}",
+    ("level_low_chl1", "down"): f"0.74 [0.64]: {LOW_SUN}",
+    ("level_low_chl1", "sun"): f"1.85 [2.24]: {LOW_SUN}",
+    ("level_low_clear", "ring"): f"0.80 [0.71]: {LOW_SUN}",
+    ("level_low_clear", "level"): f"0.74 [0.75]: {LOW_SUN}",
     ("level_low_clear", "down"): f"0.86 [0.92; the two seeds differ by 18 %]: {LOW_SUN}",
-    ("level_low_clear", "sun"): f"1.16 [1.20]: {LOW_SUN}",
     ("level_high_chl1", "level"): "0.84 [0.94; the two seeds differ by 9 %]: the "
                                   "reference's noise at 64 paths",
-    ("window_chl1", "level"): "1.30 [1.04; 110 pixels, the two seeds differ by 23 %]: the "
+    ("window_chl1", "level"): "1.39 [1.04; 110 pixels, the two seeds differ by 23 %]: the "
                               "reference's noise",
     ("window_chl1", "sun"): "1.14 [1.15]: the sun's glow through the window (FORWARD_GAP)",
-    ("window_clear", "ring"): "0.78 [0.80]: the sun's part of the ring (69 % of the "
+    ("window_clear", "ring"): "0.79 [0.80]: the sun's part of the ring (69 % of the "
                               "reference's) is 0.63 of it, the sky's 1.17 (FORWARD_GAP)",
-    ("window_clear", "level"): "1.12 [1.18; 110 pixels at grazing total reflection]",
 }
 """Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
 BORDERLINE = {

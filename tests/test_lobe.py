@@ -21,7 +21,7 @@ import warp as wp  # noqa: E402
 
 from oceanwarp.ocean import sampling  # noqa: E402
 from oceanwarp.ocean.frame import vec8  # noqa: E402
-from oceanwarp.ocean.sampling import sample_normal  # noqa: E402
+from oceanwarp.ocean.sampling import sample_normal, world_slope_covariance  # noqa: E402
 from oceanwarp.ocean.simulate import OceanSimulation, slope_covariance_above  # noqa: E402
 from oceanwarp.render import camera, environment, lobes, reference  # noqa: E402
 from oceanwarp.render.passes import PassRenderer  # noqa: E402
@@ -261,9 +261,10 @@ def field_mean(cfg, sim, fraction=1.0):
 # Directions: the glint core (the sun's mirror, 25 deg down), the sea across the sun
 # (60 deg to its side, 10 deg down) and away from it (behind, 4 deg down, 115 m off).
 VIEWS = {"glint": (-90.0, -25.0), "across": (-30.0, -10.0), "away": (90.0, -4.0)}
-ZOOM_GAP = {
-    "glint": "tele / wide 1.06 (per frame 1.03-1.12); #14's 5 % not met yet",
-}
+ZOOM_GAP: dict[str, str] = {}
+"""Views whose zoom misses 5 % (strict xfails). The glint read 1.06 until the lobe's
+ripples were carried by the surface's Jacobian (`sampling.world_slope_covariance`): 1.048
+now, at the edge; across 1.04, away 0.98."""
 
 
 @pytest.mark.parametrize("view", [pytest.param(v, marks=pytest.mark.xfail(
@@ -318,7 +319,8 @@ def _resolved_glitter_kernel(cam: camera.CameraParams, rp: reference.RefParams,
                              out: wp.array2d(dtype=float)):
     """Per pixel the mean over ``spp`` jittered rays of the sun's glitter (per unit
     irradiance) of the exact resolved surface (the reference's own tracer and finest
-    normals) with the unresolved Beckmann lobe above the grid: no shadows, no
+    normals) with the unresolved Beckmann lobe above the grid (carried into the world by
+    the surface's Jacobian, as the reference's): no shadows, no
     inter-reflection, a pixel with a ray that misses the sea is -1."""
     row, col = wp.tid()
     acc = wp.float32(0.0)
@@ -333,8 +335,8 @@ def _resolved_glitter_kernel(cam: camera.CameraParams, rp: reference.RefParams,
         else:
             p = cam.origin + t * d
             smp, _gx, _gz = reference.surface_sample(fields, rp, p[0], p[2], wx, wz)
-            acc += lobes.glitter(sample_normal(smp), -d, rp.sun_dir, rp.slope_cov,
-                                 sun_sigma2, rp.ior)
+            acc += lobes.glitter(sample_normal(smp), -d, rp.sun_dir,
+                                 world_slope_covariance(smp, rp.slope_cov), sun_sigma2, rp.ior)
     out[row, col] = wp.max(acc / float(spp), -1.0)
 
 

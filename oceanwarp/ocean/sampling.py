@@ -16,6 +16,8 @@ Device functions (`@wp.func`, callable from any kernel):
 - ``invert_displacement``: the fixed-point iteration from a warm start.
 - ``foam_at``: foam coverage at a *world* point.
 - ``sample_normal``: the exact normal normalize(dP/dz x dP/dx) of a summed sample.
+- ``world_slope_covariance``: finer waves' slope covariance carried from the grid to the
+  world by a sample's Jacobian (the shading's and the reference's microfacet lobe).
 - ``sample_pyramid``: a trilinear, footprint-filtered sample of the `FieldPyramid`
   (prefiltered levels of all cascades, foam included) for the renderer's shading.
 
@@ -124,6 +126,43 @@ def sample_normal(s: vec8):
     if length > 0.0:
         return n / length
     return wp.vec3(0.0, 1.0, 0.0)
+
+
+JACOBIAN_MIN = wp.constant(0.05)
+"""Smallest det A that `world_slope_covariance` inverts, where the surface nearly folds [1]."""
+
+
+@wp.func
+def world_slope_covariance(s: vec8, cov: wp.vec3):
+    """The covariance (var_xx, var_zz, cov_xz) in world x and z of slopes that ride on
+    the displaced surface of a (summed) sample ``s``, from their covariance ``cov`` over
+    the grid.
+
+    Waves finer than the sample are carried by its horizontal displacement: a ripple's
+    grid slope g is the world slope A^-1 g, A = I + grad D the sample's Jacobian
+    (symmetric: D is a gradient field), as `sample_normal`'s own slopes are. Its
+    covariance is A^-1 cov A^-1: steeper where the resolved waves crowd the grid together
+    (near crests, det A < 1), gentler where they spread it (troughs). Where the surface
+    nearly folds (det A < `JACOBIAN_MIN`) A + delta I with det `JACOBIAN_MIN` is inverted
+    instead (both eigenvalues raised alike, the well-resolved axis nearly unchanged).
+    """
+    a = 1.0 + s[F_DXX]
+    b = s[F_DXZ]
+    d = 1.0 + s[F_DZZ]
+    det = a * d - b * b
+    if det < JACOBIAN_MIN:
+        tr = a + d
+        shift = 0.5 * (wp.sqrt(wp.max(tr * tr - 4.0 * (det - JACOBIAN_MIN), 0.0)) - tr)
+        a = a + shift
+        d = d + shift
+        det = JACOBIAN_MIN
+    inv = 1.0 / det
+    p = d * inv  # A^-1 = [[p, q], [q, r]]
+    q = -b * inv
+    r = a * inv
+    return wp.vec3(p * p * cov[0] + 2.0 * p * q * cov[2] + q * q * cov[1],
+                   q * q * cov[0] + 2.0 * q * r * cov[2] + r * r * cov[1],
+                   p * q * cov[0] + (p * r + q * q) * cov[2] + q * r * cov[1])
 
 
 @wp.func
@@ -398,6 +437,31 @@ def displaced_at(frame: OceanFrame, xs, zs, cascades: int | None = None,
     out[..., 0] += np.broadcast_to(np.asarray(xs, dtype=np.float64), shape)
     out[..., 2] += np.broadcast_to(np.asarray(zs, dtype=np.float64), shape)
     return out
+
+
+@wp.kernel
+def _world_slope_covariance_kernel(grad: wp.array(dtype=wp.vec3), cov: wp.array(dtype=wp.vec3),
+                                   out: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    s = vec8()
+    s[F_DXX] = grad[i][0]
+    s[F_DZZ] = grad[i][1]
+    s[F_DXZ] = grad[i][2]
+    out[i] = world_slope_covariance(s, cov[i])
+
+
+def world_slope_covariance_np(grad_d, cov, device=None) -> np.ndarray:
+    """`world_slope_covariance` on the host: ``grad_d`` (..., 3) the displacement's
+    derivatives (dDx/dx, dDz/dz, dDx/dz) [1], ``cov`` (..., 3) grid slope covariances
+    (var_xx, var_zz, cov_xz) [1], broadcast together; float32 of the broadcast shape."""
+    g, c = np.broadcast_arrays(np.asarray(grad_d, np.float32), np.asarray(cov, np.float32))
+    shape = g.shape
+    out = wp.empty(int(np.prod(shape[:-1])), dtype=wp.vec3, device=device)
+    wp.launch(_world_slope_covariance_kernel, dim=out.shape[0],
+              inputs=[wp.array(g.reshape(-1, 3), dtype=wp.vec3, device=device),
+                      wp.array(c.reshape(-1, 3), dtype=wp.vec3, device=device), out],
+              device=device)
+    return out.numpy().reshape(shape)
 
 
 def analytic_frame(

@@ -68,17 +68,16 @@ from oceanwarp.render.renderer import (
     ShadeParams,
     _body,
     _face,
-    _filtered_surface,
     _ipow,
     _sea_blocking,
     _seabed,
-    _slope_cov_above,
     _transmittance,
     aerial_lookup,
     foam_radiance,
     horizon_far_sea,
     shade_object,
     sky_view,
+    surface_lobe,
     water_below_terms,
     water_view_below,
 )
@@ -186,13 +185,8 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     coverage, n): the same maths, the sum of the four terms is its radiance."""
     v = -d
     footprint = sh.normal_filter * t * pixel_angle / wp.max(wp.abs(d[1]), GRAZING_MIN)
-    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
+    s, foam, grid_cov, cov = surface_lobe(sh, data, offsets, x0, z0, footprint)
     n = _face(sample_normal(s), v)
-
-    k_cut = sh.k_grid
-    if footprint > 0.0:
-        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
-    cov = _slope_cov_above(sh, k_cut)
     alpha = wp.sqrt(cov[0] + cov[1])
 
     l = sh.sun_dir
@@ -206,7 +200,7 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
 
     spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
     env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
-    env = wp.cw_mul(env, _sea_blocking(sh, cov, v))
+    env = wp.cw_mul(env, _sea_blocking(sh, grid_cov, v))
 
     height = wp.clamp(p[1] * sh.height_scale, 0.0, 1.0)
     toward_sun = wp.max(wp.dot(l, d), 0.0)

@@ -28,7 +28,9 @@ Per path (one per pixel sample; ``render.reference_samples`` of them per pixel):
   (per-axis slope covariance of the spectrum above the grid's Nyquist wavenumber; the
   isotropic half of ``unresolved_slope_variance`` where a frame has no covariance), are
   microfacets with a Gaussian slope distribution: an anisotropic Beckmann lobe around
-  the resolved normal (Cox and Munk 1954; Bruneton, Neyret and Holzschuch 2010), with
+  the resolved normal (Cox and Munk 1954; Bruneton, Neyret and Holzschuch 2010), its
+  covariance carried from the grid into the world by the resolved waves' displacement
+  at the hit (`sampling.world_slope_covariance`, as the fast path's lobe), with
   Beckmann's exact Smith Lambda (erf form) in height-correlated G2: D and Lambda are
   `brdf.beckmann_d_aniso` / `brdf.beckmann_lambda_aniso` in `brdf.slope_frame`. ``water.roughness``
   is a Beckmann alpha added as slope variance alpha^2 / 2 per axis (as the fast path). The
@@ -101,6 +103,7 @@ from oceanwarp.ocean.sampling import (
     sample_foam,
     sample_normal,
     sample_ocean,
+    world_slope_covariance,
 )
 from oceanwarp.render import brdf, camera, scene, sky
 from oceanwarp.render.bounds import surface_bounds, world_gradient
@@ -722,7 +725,7 @@ def sun_through_surface(fields: wp.array3d(dtype=vec8), rp: RefParams,
     p = x + t * w
     s, _gx, _gz = surface_sample(fields, rp, p[0], p[2], wx, wz)
     n = sample_normal(s)
-    f, pdf_b = interface_eval(n, rp.slope_cov, rp.ior, -w, l)
+    f, pdf_b = interface_eval(n, world_slope_covariance(s, rp.slope_cov), rp.ior, -w, l)
     cos_l = wp.dot(n, l)
     if f <= 0.0 or cos_l <= 0.0:
         return 0.0, t, pdf_b, False
@@ -859,6 +862,7 @@ def trace_path(cam: camera.CameraParams, rp: RefParams, sky_table: wp.array2d(dt
                 s = sample_ocean(fields, rp.patches, rp.cascades, gx, gz)
                 p = wp.vec3(p[0], 0.0, p[2])
             n = sample_normal(s)
+            cov = world_slope_covariance(s, rp.slope_cov)
             cover = wp.float32(0.0)
             if not in_water:
                 cover = sample_foam(foam, rp.patches, rp.cascades, gx, gz)
@@ -892,7 +896,7 @@ def trace_path(cam: camera.CameraParams, rp: RefParams, sky_table: wp.array2d(dt
                 # The rough interface, seen from above or below.
                 if rp.smooth == 0 and rp.sun_on != 0:
                     l, sun_w, p_s = sun_sample(rp, rand01(key, base + 3), rand01(key, base + 4))
-                    f, p_bs = interface_eval(n, rp.slope_cov, rp.ior, v, l)
+                    f, p_bs = interface_eval(n, cov, rp.ior, v, l)
                     cos_l = wp.dot(n, l)
                     if f > 0.0 and cos_l > 0.0:
                         q = offset_point(p, n, 1.0)
@@ -908,7 +912,7 @@ def trace_path(cam: camera.CameraParams, rp: RefParams, sky_table: wp.array2d(dt
                                 weight = power_heuristic(p_s, p_bs, 0.0)
                             radiance = radiance + wp.cw_mul(beta, sun_w) * (f * cos_l * weight)
                 wi, wgt, pdf_i, transmitted, ok = interface_sample(
-                    n, rp.slope_cov, rp.ior, rp.smooth, v, rand01(key, base + 5),
+                    n, cov, rp.ior, rp.smooth, v, rand01(key, base + 5),
                     rand01(key, base + 6), rand01(key, base + 7))
                 if not ok:
                     break

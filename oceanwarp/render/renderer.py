@@ -18,7 +18,11 @@ the sun, n the shading normal):
   anisotropic Beckmann lobe with the spectrum's own slope covariance above k
   (``frame.unresolved_slope_covariance``: var_xx, var_zz, cov_xz; Bruneton, Neyret and
   Holzschuch 2010) plus ``water.roughness``, a Beckmann alpha of slopes finer than the
-  spectrum (per-axis variance alpha^2 / 2). Far away the sea becomes a stable glossy BRDF.
+  spectrum (per-axis variance alpha^2 / 2). Those ripples ride on the filtered waves,
+  whose horizontal displacement crowds them together near crests and spreads them in
+  troughs: the lobe's covariance is carried from the grid into the world by the filtered
+  sample's Jacobian A = I + grad D, A^-1 Sigma A^-1 (`sampling.world_slope_covariance`;
+  the reference integrator's lobe likewise). Far away the sea becomes a stable glossy BRDF.
 - Interface: that lobe with height-correlated Smith masking (Beckmann's erf Lambda) and
   exact dielectric Fresnel (``water.ior``); no Lambert term (`lobes`, `brdf`).
 - Sun: the lobe's glitter times the sun's irradiance, widened by the sun's finite disk
@@ -137,6 +141,7 @@ from oceanwarp.ocean.sampling import (
     patch_vector,
     sample_level,
     sample_normal,
+    world_slope_covariance,
 )
 from oceanwarp.render import adaptive, blocking, brdf, camera, colour, lobes, march, scene, sky
 from oceanwarp.render.bounds import surface_bounds
@@ -363,6 +368,24 @@ def _sea_blocking(sh: ShadeParams, cov: wp.vec3, v: wp.vec3):
     u = (cov[0] + cov[1] - extra) / wp.max(total[0] + total[1], 1.0e-12)
     u = wp.clamp(u, 0.0, 1.0)
     return wp.vec3(1.0) + (blocking.blocking_ratio(sh.blocking, v[1]) - wp.vec3(1.0)) * (u * u)
+
+
+@wp.func
+def surface_lobe(sh: ShadeParams, data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32),
+                 x0: float, z0: float, footprint: float):
+    """The surface at grid point (x0, z0) filtered to ``footprint`` [m] and the lobe of the
+    slopes it no longer holds: (filtered sample, foam coverage, the lobe's slope
+    covariance over the grid, the same in world x and z).
+
+    The lobe holds the waves above k_cut = min(pi / footprint, the grid's Nyquist)
+    (`_slope_cov_above`), carried into the world by the filtered waves' displacement
+    (`sampling.world_slope_covariance`: the ripples a crest crowds together are steeper)."""
+    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
+    k_cut = sh.k_grid
+    if footprint > 0.0:
+        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
+    grid_cov = _slope_cov_above(sh, k_cut)
+    return s, foam, grid_cov, world_slope_covariance(s, grid_cov)
 
 
 @wp.func
@@ -726,14 +749,9 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     """Radiance toward the eye of the water surface at ``p`` seen from above."""
     v = -d
     footprint = sh.normal_filter * t * pixel_angle / wp.max(wp.abs(d[1]), GRAZING_MIN)
-    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
-    n = _face(sample_normal(s), v)
-
-    k_cut = sh.k_grid
-    if footprint > 0.0:
-        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
     # The slopes the shading normal no longer holds: a Gaussian (Beckmann) lobe.
-    cov = _slope_cov_above(sh, k_cut)
+    s, foam, grid_cov, cov = surface_lobe(sh, data, offsets, x0, z0, footprint)
+    n = _face(sample_normal(s), v)
     alpha = wp.sqrt(cov[0] + cov[1])  # its isotropic Beckmann roughness
 
     l = sh.sun_dir
@@ -750,7 +768,7 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     # what enters the water.
     spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
     env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
-    env = wp.cw_mul(env, _sea_blocking(sh, cov, v))
+    env = wp.cw_mul(env, _sea_blocking(sh, grid_cov, v))
 
     # Body: the optically deep water's upwelling light from its IOPs, plus the artistic
     # Atlas crest scattering on top (off by default).
@@ -796,12 +814,8 @@ def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     as in `shade_water`. Shared by the beauty and the passes."""
     v = -d
     footprint = sh.normal_filter * t * pixel_angle / wp.sqrt(wp.max(wp.abs(d[1]), GRAZING_MIN))
-    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
+    s, foam, _grid_cov, cov = surface_lobe(sh, data, offsets, x0, z0, footprint)
     n = _face(-sample_normal(s), v)  # toward the eye, down into the water
-    k_cut = sh.k_grid
-    if footprint > 0.0:
-        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
-    cov = _slope_cov_above(sh, k_cut)
     z = wp.max(-(eye_y + t * d[1]), 0.0)
     refl, trans, sun = surface_below_terms(sh, sky_table, -n, cov, v, z)
     # The light that the particles' forward peak scatters on the way is the glow
