@@ -540,6 +540,10 @@ def test_blender_renders_the_same_shot(tmp_path):
     lum_t = luminance(theirs)
     level_t = np.percentile(lum_t[masks["sea_off_glint"] | masks["glint"]], 99.5)
     glint_t = (masks["sea_off_glint"] | masks["glint"]) & (lum_t > 0.4 * level_t)
+    # The sea off the glint is where neither image shows glint light: below 15 % of its
+    # own level in each (from ours alone, its edge followed our glint's contrast: a
+    # sharper glint in oceanwarp moved Cycles' mean there by 2 %).
+    masks["sea_off_glint"] &= lum_t < 0.15 * level_t
     # Where each image's glint light is centred: its luminance-weighted centroid over
     # the pixels either image calls glint (an unweighted mask centroid moves with the
     # threshold's edge in the long, dim tail of the streak: 4 px for a 10 % change there).
