@@ -150,13 +150,14 @@ def world_slope_covariance(s: vec8, cov: wp.vec3):
     b = s[F_DXZ]
     d = 1.0 + s[F_DZZ]
     det = a * d - b * b
-    if det < JACOBIAN_MIN:
-        tr = a + d
-        shift = 0.5 * (wp.sqrt(wp.max(tr * tr - 4.0 * (det - JACOBIAN_MIN), 0.0)) - tr)
-        a = a + shift
-        d = d + shift
-        det = JACOBIAN_MIN
-    inv = 1.0 / det
+    # branch-free (the shading runs lanes side by side): shift 0 where det >= JACOBIAN_MIN
+    tr = a + d
+    low = det < JACOBIAN_MIN
+    shift = wp.where(low, 0.5 * (wp.sqrt(wp.max(tr * tr - 4.0 * (det - JACOBIAN_MIN), 0.0))
+                                 - tr), 0.0)
+    a = a + shift
+    d = d + shift
+    inv = 1.0 / wp.where(low, JACOBIAN_MIN, det)
     p = d * inv  # A^-1 = [[p, q], [q, r]]
     q = -b * inv
     r = a * inv
