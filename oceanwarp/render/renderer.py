@@ -379,7 +379,9 @@ def surface_lobe(sh: ShadeParams, data: wp.array(dtype=vec8), offsets: wp.array(
 
     The lobe holds the waves above k_cut = min(pi / footprint, the grid's Nyquist)
     (`_slope_cov_above`), carried into the world by the filtered waves' displacement
-    (`sampling.world_slope_covariance`: the ripples a crest crowds together are steeper)."""
+    (`sampling.world_slope_covariance`: the ripples a crest crowds together are steeper).
+    The passes call it; `shade_water` and `water_below_terms` write it out (as a call in
+    the beauty's kernel it cost the 1080p frame 6 % of its shading)."""
     s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
     k_cut = sh.k_grid
     if footprint > 0.0:
@@ -749,8 +751,8 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     """Radiance toward the eye of the water surface at ``p`` seen from above."""
     v = -d
     footprint = sh.normal_filter * t * pixel_angle / wp.max(wp.abs(d[1]), GRAZING_MIN)
-    # The slopes the shading normal no longer holds: a Gaussian (Beckmann) lobe;
-    # `surface_lobe` written out (as a call it cost the 1080p frame 6 % of its shading).
+    # The slopes the shading normal no longer holds: a Gaussian (Beckmann) lobe
+    # (`surface_lobe`, written out).
     s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
     k_cut = sh.k_grid
     if footprint > 0.0:
@@ -820,8 +822,12 @@ def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     as in `shade_water`. Shared by the beauty and the passes."""
     v = -d
     footprint = sh.normal_filter * t * pixel_angle / wp.sqrt(wp.max(wp.abs(d[1]), GRAZING_MIN))
-    s, foam, _grid_cov, cov = surface_lobe(sh, data, offsets, x0, z0, footprint)
+    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
     n = _face(-sample_normal(s), v)  # toward the eye, down into the water
+    k_cut = sh.k_grid
+    if footprint > 0.0:
+        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
+    cov = world_slope_covariance(s, _slope_cov_above(sh, k_cut))
     z = wp.max(-(eye_y + t * d[1]), 0.0)
     refl, trans, sun = surface_below_terms(sh, sky_table, -n, cov, v, z)
     # The light that the particles' forward peak scatters on the way is the glow
