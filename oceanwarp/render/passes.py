@@ -58,7 +58,7 @@ import numpy as np
 import warp as wp
 
 from oceanwarp.ocean.frame import F_DX, F_DZ, F_H, OceanFrame, vec8
-from oceanwarp.ocean.sampling import sample_normal, sample_ocean
+from oceanwarp.ocean.sampling import sample_normal, sample_ocean, world_slope_covariance
 from oceanwarp.render import brdf, camera, lobes, march, scene, sky
 from oceanwarp.render.renderer import (
     CPU_FLAGS,
@@ -68,16 +68,17 @@ from oceanwarp.render.renderer import (
     ShadeParams,
     _body,
     _face,
+    _filtered_surface,
     _ipow,
     _sea_blocking,
     _seabed,
+    _slope_cov_above,
     _transmittance,
     aerial_lookup,
     foam_radiance,
     horizon_far_sea,
     shade_object,
     sky_view,
-    surface_lobe,
     water_below_terms,
     water_view_below,
 )
@@ -185,7 +186,12 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     coverage, n): the same maths, the sum of the four terms is its radiance."""
     v = -d
     footprint = sh.normal_filter * t * pixel_angle / wp.max(wp.abs(d[1]), GRAZING_MIN)
-    s, foam, grid_cov, cov = surface_lobe(sh, data, offsets, x0, z0, footprint)
+    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
+    k_cut = sh.k_grid
+    if footprint > 0.0:
+        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
+    grid_cov = _slope_cov_above(sh, k_cut)
+    cov = world_slope_covariance(s, grid_cov)
     n = _face(sample_normal(s), v)
     alpha = wp.sqrt(cov[0] + cov[1])
 

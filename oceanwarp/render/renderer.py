@@ -371,26 +371,6 @@ def _sea_blocking(sh: ShadeParams, cov: wp.vec3, v: wp.vec3):
 
 
 @wp.func
-def surface_lobe(sh: ShadeParams, data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32),
-                 x0: float, z0: float, footprint: float):
-    """The surface at grid point (x0, z0) filtered to ``footprint`` [m] and the lobe of the
-    slopes it no longer holds: (filtered sample, foam coverage, the lobe's slope
-    covariance over the grid, the same in world x and z).
-
-    The lobe holds the waves above k_cut = min(pi / footprint, the grid's Nyquist)
-    (`_slope_cov_above`), carried into the world by the filtered waves' displacement
-    (`sampling.world_slope_covariance`: the ripples a crest crowds together are steeper).
-    The passes call it; `shade_water` and `water_below_terms` write it out (as a call in
-    the beauty's kernel it cost the 1080p frame 6 % of its shading)."""
-    s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
-    k_cut = sh.k_grid
-    if footprint > 0.0:
-        k_cut = wp.min(wp.pi / footprint, sh.k_grid)
-    grid_cov = _slope_cov_above(sh, k_cut)
-    return s, foam, grid_cov, world_slope_covariance(s, grid_cov)
-
-
-@wp.func
 def _filtered_surface(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32),
                       sh: ShadeParams, x0: float, z0: float, footprint: float):
     """Summed trilinear sample of every cascade at grid point (x0, z0), and the foam.
@@ -751,8 +731,10 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     """Radiance toward the eye of the water surface at ``p`` seen from above."""
     v = -d
     footprint = sh.normal_filter * t * pixel_angle / wp.max(wp.abs(d[1]), GRAZING_MIN)
-    # The slopes the shading normal no longer holds: a Gaussian (Beckmann) lobe
-    # (`surface_lobe`, written out).
+    # The slopes the shading normal no longer holds: a Gaussian (Beckmann) lobe, carried
+    # into the world by the filtered waves' displacement (`world_slope_covariance`: the
+    # ripples a crest crowds together are steeper). Written out here and in
+    # `water_below_terms`: as a shared call it cost the 1080p frame 6 % of its shading.
     s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
     k_cut = sh.k_grid
     if footprint > 0.0:
