@@ -35,17 +35,19 @@ views, where the fast path (the footprint there leaves about half the slope vari
 to the lobe) already agreed with the reference (foreground 0.94-1.02, body 0.97-1.06),
 and applying it made the body 5-14 % too bright; the lobe's error at full roughness is
 not linear in that share, so it is left out (not understood).
-`shade_water` multiplies its reflected sky by 1 + u (ratio(v.y) - 1), u the fraction of
-the slope variance that the footprint leaves to the lobe (1 far away, where the lobe
-stands for the resolved waves; 0 near, where the shading normal holds them). The table
-is over mu = v.y, uniform in sqrt(mu / `MU_MAX`) (`BLOCK_ENTRIES`), clamped beyond.
-The u^2 weight is measured, not derived: a table over mu and u of the same mean over what
+`shade_water` multiplies its reflected sky by 1 + u^4 (ratio(v.y) - 1), u the fraction
+of the slope variance that the footprint leaves to the lobe (1 far away, where the lobe
+stands for the resolved waves; 0 near, where the shading normal holds them), and, for
+the waves the shading normal holds, by Smith's height-dependent masking of the mirror
+ray (`renderer._sea_blocking`). The table is over mu = v.y, uniform in sqrt(mu /
+`MU_MAX`) (`BLOCK_ENTRIES`), clamped beyond.
+The u^4 weight is measured, not derived: a table over mu and u of the same mean over what
 the shading gives at each footprint on the transects (the field pyramid's filtered
 normals, the lobe of the slopes above the cut; lean unclipped) made mid sea, foreground
-and body 1.05-1.10 of the reference in every view of tests/test_fast_vs_reference.py,
-and with u^2 the foreground reads 0.93-0.96 (across, away) and the storm's mid sea 0.92
-(against 80 reference paths; BORDERLINE there says what a brute force on the frame
-showed). The across view's far sea at 1.12 was the horizon footprints, not this table
+and body 1.05-1.10 of the reference in every view of tests/test_fast_vs_reference.py;
+u^2, measured before the resolved waves' masking existed, then took 4-6 % too much in the
+storm's mid sea and the away foreground (0.90 / 0.90 against 0.93 / 0.92 with u^4). The
+across view's far sea at 1.12 was the horizon footprints, not this table
 (`camera.horizon_split_in_pixel`).
 tests/test_blocking.py holds `blocked_fraction` to a brute-force ray cast on a sinusoid.
 """

@@ -116,6 +116,10 @@ def roughness_with_slope_variance(alpha: float, sigma2: float) -> float:
 SLOPE_VAR_MIN = wp.constant(1.0e-12)
 """Floor on a slope variance (a mirror has 0): keeps the Gaussian finite [1]."""
 SQRT_PI = wp.constant(1.7724538509055159)
+SQRT_2 = wp.constant(1.4142135623730951)
+HEIGHT_CDF_MIN = wp.constant(1.0e-30)
+"""Floor of the height distribution's cumulative value in `smith_height_masking` (the
+deepest trough still raises it to a finite power) [1]."""
 SLOPE_EXPONENT_MAX = wp.constant(80.0)
 """Mahalanobis distance squared of a slope beyond which a Gaussian lobe reflects nothing
 [1]: exp(-40) = 4e-18 of its peak, so the glint's Smith and Fresnel terms are skipped
@@ -154,6 +158,21 @@ def beckmann_lambda(cos_theta: float, alpha: float) -> float:
     if a > 9.0:  # Lambda < 1e-37: below float32
         return 0.0
     return 0.5 * (wp.exp(-a * a) / (a * SQRT_PI) - wp.erfc(a))
+
+
+@wp.func
+def smith_height_masking(lam: float, h: float, sigma_h: float) -> float:
+    """Smith's height-dependent masking G1(w, h) = C(h)^Lambda(w) of a point at height h
+    [m] on a surface of Gaussian heights of deviation ``sigma_h`` [m] (C their cumulative
+    distribution, Lambda the direction's Smith Lambda): the chance that a ray leaving the
+    point toward w meets no other part of the surface, a crest seeing farther than a
+    trough (Heitz 2014, "Understanding the masking-shadowing function in microfacet-based
+    BRDFs", sec. 5.1; Smith 1967). Its mean over the heights is Smith's G1 = 1 / (1 +
+    Lambda). 1 where Lambda = 0 or the surface is flat."""
+    if lam <= 0.0 or sigma_h <= 0.0:
+        return 1.0
+    c = 0.5 * wp.erfc(-h / (SQRT_2 * sigma_h))
+    return wp.pow(wp.max(c, HEIGHT_CDF_MIN), lam)
 
 
 @wp.func
@@ -785,6 +804,13 @@ def _beckmann_kernel(
 
 
 @wp.kernel
+def _height_masking_kernel(lam: wp.array(dtype=float), h: wp.array(dtype=float),
+                           sigma_h: wp.array(dtype=float), out: wp.array(dtype=float)):
+    i = wp.tid()
+    out[i] = smith_height_masking(lam[i], h[i], sigma_h[i])
+
+
+@wp.kernel
 def _beckmann_aniso_kernel(
     w: wp.array(dtype=wp.vec3),
     slope_cov: wp.array(dtype=wp.vec3),
@@ -921,6 +947,12 @@ def beckmann_np(cos_theta, cos_l, alpha, device="cpu") -> tuple[np.ndarray, ...]
     ``beckmann_g2_height_correlated(cos_theta, cos_l)``) elementwise."""
     shape, (c, cl, a), _ = _broadcast((cos_theta, cos_l, alpha))
     return tuple(_launch(_beckmann_kernel, shape, [c, cl, a], [(float, 1)] * 3, device))
+
+
+def smith_height_masking_np(lam, h, sigma_h, device="cpu") -> np.ndarray:
+    """``smith_height_masking`` elementwise."""
+    shape, (a, b, c), _ = _broadcast((lam, h, sigma_h))
+    return _launch(_height_masking_kernel, shape, [a, b, c], [(float, 1)], device)[0]
 
 
 def beckmann_aniso_np(w, slope_cov, device="cpu") -> tuple[np.ndarray, np.ndarray]:

@@ -206,7 +206,7 @@ def water_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
 
     spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
     env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
-    env = wp.cw_mul(env, _sea_blocking(sh, grid_cov, v))
+    env = wp.cw_mul(env, _sea_blocking(sh, grid_cov, n, v, p[1]))
 
     height = wp.clamp(p[1] * sh.height_scale, 0.0, 1.0)
     toward_sun = wp.max(wp.dot(l, d), 0.0)

@@ -178,6 +178,9 @@ FOG_MIN = wp.constant(1.0e-3)
 """Fog optical depth below which aerial perspective is skipped [1]."""
 FACING_MIN = wp.constant(0.02)
 """Smallest n.v of a shading normal: a filtered normal facing away is bent toward v."""
+MASKING_A_MAX = wp.constant(2.5)
+"""Smith's a = cot(theta) / alpha of a mirror ray beyond which the resolved waves block
+none of it (`_sea_blocking`): Lambda(2.5) = 2e-5 [1]."""
 GRAZING_MIN = wp.constant(0.02)
 """Floor on |d.y| in the footprint's elongation on the sea [1]."""
 HORIZON_DIP_MIN = wp.constant(1.0e-7)
@@ -292,6 +295,9 @@ class ShadeParams:
     back_power: int
     view_power: int
     height_scale: float
+    height_sigma: float
+    """Standard deviation of the sea's height [m]: sqrt(m0) of the spectrum
+    (`_sea_blocking`)."""
     foam_color: wp.vec3
     foam_roughness: float
     foam_diffuse_roughness: float
@@ -357,17 +363,50 @@ def _slope_cov_above(sh: ShadeParams, k: float):
 
 
 @wp.func
-def _sea_blocking(sh: ShadeParams, cov: wp.vec3, v: wp.vec3):
-    """Factor of the reflected sky for the resolved waves that the lobe stands for: 1 + u
-    (ratio(v.y) - 1), u the share of the spectrum's slope variance left to the lobe at
-    this footprint (`blocking`; 1 far away, 0 where the shading normal holds the waves)."""
-    if sh.var_count == 0 or sh.blocking.shape[0] == 0:
+def _sea_blocking(sh: ShadeParams, cov: wp.vec3, n: wp.vec3, v: wp.vec3, h: float):
+    """Factor of the reflected sky for the reflected rays that other waves block, from a
+    facet of shading normal ``n`` at height ``h`` [m] whose footprint leaves the slope
+    covariance ``cov`` (grid frame, the water's roughness included) to the lobe; u the
+    share of the spectrum's slope variance left to the lobe (1 far away, 0 where the
+    shading normal holds the waves).
+
+    - The waves the shading normal holds (share 1 - u): the mirror ray r leaves a point at
+      height h of a surface of Gaussian heights and of the resolved slope covariance;
+      Smith's height-dependent masking G = C(h)^Lambda(r) keeps it (`brdf.
+      smith_height_masking`: a trough's rays meet the next crest). A blocked ray sees the
+      rough sea at r's elevation mirroring the sky toward r: the directional albedo of the
+      whole spectrum's lobe at mu = r.y (as in `blocking`; the sea's dark body left out).
+      Without it the storm's foreground, where the long waves are resolved and the lobe
+      is narrow, read 1.24 of the reference.
+    - The waves the lobe stands for (share u): its own Smith G2 masks them as if heights
+      and slopes were uncorrelated; the per-view table measured on the frame's displaced
+      surface (`blocking`) corrects that, weighted by u^4 (measured with the term above:
+      u^2, measured before it, took 4-6 % too much in the storm's mid sea and the away
+      foreground; tests/test_fast_vs_reference.py)."""
+    if sh.var_count == 0:
         return wp.vec3(1.0)
     total = sh.slope_cov[0]
-    extra = sh.alpha * sh.alpha
-    u = (cov[0] + cov[1] - extra) / wp.max(total[0] + total[1], 1.0e-12)
-    u = wp.clamp(u, 0.0, 1.0)
-    return wp.vec3(1.0) + (blocking.blocking_ratio(sh.blocking, v[1]) - wp.vec3(1.0)) * (u * u)
+    extra = 0.5 * sh.alpha * sh.alpha
+    factor = wp.vec3(1.0)
+    if sh.blocking.shape[0] > 0:
+        u = (cov[0] + cov[1] - 2.0 * extra) / wp.max(total[0] + total[1], 1.0e-12)
+        u = wp.clamp(u, 0.0, 1.0)
+        u2 = u * u
+        factor = wp.vec3(1.0) + (blocking.blocking_ratio(sh.blocking, v[1]) - wp.vec3(1.0)) * (
+            u2 * u2)
+    r = brdf.reflect(v, n)
+    if r[1] > 0.0 and sh.height_sigma > 0.0:
+        resolved = wp.vec3(wp.max(total[0] + extra - cov[0], 0.0),
+                           wp.max(total[1] + extra - cov[1], 0.0), total[2] - cov[2])
+        s2 = brdf.slope_variance_along(r, resolved)
+        # Smith's a = cot(theta_r) / sqrt(2 s2); past MASKING_A_MAX nothing is blocked.
+        if r[1] * r[1] < (MASKING_A_MAX * MASKING_A_MAX) * 2.0 * s2 * (1.0 - r[1] * r[1]):
+            g = brdf.smith_height_masking(brdf.beckmann_lambda(r[1], wp.sqrt(2.0 * s2)), h,
+                                          sh.height_sigma)
+            whole = wp.sqrt(total[0] + total[1] + 2.0 * extra)
+            sea = lobes.rough_albedo(sh.lobes, r[1], whole)
+            factor = factor * (g + (1.0 - g) * sea)
+    return factor
 
 
 @wp.func
@@ -758,7 +797,7 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     # what enters the water.
     spec = lobes.glitter(n, v, l, cov, sh.sun_sigma2, sh.ior) * e
     env, fresnel = lobes.reflected_sky(sh.lobes, n, v, cov, sh.ior)
-    env = wp.cw_mul(env, _sea_blocking(sh, grid_cov, v))
+    env = wp.cw_mul(env, _sea_blocking(sh, grid_cov, n, v, p[1]))
 
     # Body: the optically deep water's upwelling light from its IOPs, plus the artistic
     # Atlas crest scattering on top (off by default).
@@ -1198,6 +1237,16 @@ def water_single_table(light_dirs, light, b_w, b_p, g, k: float, sun_dir) -> np.
 
 
 @functools.lru_cache(maxsize=16)
+def _height_sigma(ocean) -> float:
+    """Standard deviation of the sea's height [m], sqrt(m0) of its spectrum (0 for the
+    models that do not render one)."""
+    if ocean.model.value != "fft":
+        return 0.0
+    from oceanwarp.ocean import spectrum
+
+    return math.sqrt(max(spectrum.continuous_m0(ocean), 0.0))
+
+
 def _fresnel_albedo(ior: float, samples: int = 1024) -> float:
     """2 int_0^1 F(mu) mu dmu of the exact dielectric Fresnel (0.066 for water)."""
     mu = (np.arange(samples) + 0.5) / samples
@@ -1272,6 +1321,7 @@ class Renderer:
         self._variance_key = None
         self._variance = None
         self._slope_cov = None
+        self._height_sigma = _height_sigma(cfg.ocean)
         self._blocking = wp.zeros(0, dtype=wp.vec3, device=self.device)
         self._blocking_key = None
         # The sky through the rough surface, pre-integrated once per sky (`lobes`).
@@ -1480,6 +1530,7 @@ class Renderer:
         sh.back_power = int(w.sss_back_power)
         sh.view_power = int(w.sss_view_power)
         sh.height_scale = float(w.sss_height_scale)
+        sh.height_sigma = self._height_sigma
         sh.foam_color = wp.vec3(*w.foam_color)
         sh.foam_roughness = float(w.foam_roughness)
         sh.foam_diffuse_roughness = float(w.foam_diffuse_roughness)
