@@ -33,7 +33,11 @@ the sun, n the shading normal):
   renderer (`lobes.reflected_sky`): the directional albedo A(n.v, alpha_v) times the
   lobe-mean sky around the mirror direction about the filtered normal, alpha_v the lobe's
   roughness in the plane of incidence; a mirror direction below the horizon sees the sea
-  (the mirrored sky times the flat sea's Fresnel). 1 - A enters the water.
+  (the mirrored sky times the flat sea's Fresnel). 1 - A enters the water. Other waves
+  block the mirror ray (`_sea_blocking`): those the shading normal holds by Smith's
+  height-dependent masking C(h)^Lambda (a trough's rays meet the next crest), those the
+  lobe stands for by a per-view table measured on the frame's displaced surface
+  (`blocking`); a blocked ray sees the rough sea at its elevation.
 - Body: the optically deep water's upwelling light from its inherent optical properties
   (`optics.water_medium`: pure water, Pope and Fry 1997, and sea water, Morel 1974;
   chlorophyll ``water.chlorophyll`` with Bricaud et al. 1998 absorption, Morel and
