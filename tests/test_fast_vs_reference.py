@@ -54,6 +54,16 @@ KNOWN = {
     ("into_sun", "glint_halo"): "0.89 (0.87 at 16 spp, before the slope-space lobe; 0.89 "
                                 "with the lobe carried by the Jacobian): the filtered "
                                 "normal + unresolved lobe (GLINT_GAP)",
+    ("storm_low_sun", "glint_halo"): "1.13 (1.12 before the resolved waves' masking, 1.10 "
+                                     "before the lobe was carried by the Jacobian): the "
+                                     "glint's aureole skirt, as the storm's foreground",
+    ("storm_low_sun", "foreground"): "1.24 (25 pixels; unchanged by the resolved waves' "
+                                     "masking, 1.30 before the lobe was carried by the "
+                                     "Jacobian): the 2.5-3 sigma skirt of the glint, 99 % "
+                                     "reflected hazy-sky aureole; the fast reflection equals "
+                                     "the unblocked first reflection of the frame's exact "
+                                     "normals (1.02), the reference keeps ~0.82 of that "
+                                     "(BORDERLINE's docstring)",
 }
 """Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
 HORIZON_GAP = """Diagnosis of the far sea (across, high sun; row 25 of 96 x 54, 800 m, view 0.4 deg
@@ -143,8 +153,11 @@ cut), was built and measured: it made mid sea, foreground and body 1.05-1.10 in 
 case (the transects' model of the shading reads ~8 % below the renderer's own shading of
 this frame's foreground, a few waves seen up close, not the transects' statistics), so
 a weight in u stays: u^2 then, u^4 since the resolved waves mask their mirror rays
-(`renderer._sea_blocking`, Smith's height-dependent masking), which took the storm's
-foreground from 1.24 to 1.01 and its halo from 1.12 to 1.07."""
+(`renderer._sea_blocking`, Smith's height-dependent masking). Evaluated at the mirror
+elevation alone that masking took the storm's foreground to 1.01 and its halo to 1.07,
+but it also drew dark dashes along the far swell's troughs of the default view (grazing
+mirror rays under a wide lobe); at the lobe-widened elevation the storm's cells read as
+before (1.24 / 1.13): the storm's skirt is not the resolved waves' masking."""
 
 
 def case_config(name: str):

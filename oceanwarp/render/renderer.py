@@ -185,6 +185,8 @@ FACING_MIN = wp.constant(0.02)
 MASKING_A_MAX = wp.constant(2.5)
 """Smith's a = cot(theta) / alpha of a mirror ray beyond which the resolved waves block
 none of it (`_sea_blocking`): Lambda(2.5) = 2e-5 [1]."""
+MU_MAX2 = wp.constant(0.998)
+"""Largest squared cosine of a masked ray's elevation (`_sea_blocking`) [1]."""
 GRAZING_MIN = wp.constant(0.02)
 """Floor on |d.y| in the footprint's elongation on the sea [1]."""
 HORIZON_DIP_MIN = wp.constant(1.0e-7)
@@ -376,17 +378,16 @@ def _sea_blocking(sh: ShadeParams, cov: wp.vec3, n: wp.vec3, v: wp.vec3, h: floa
 
     - The waves the shading normal holds (share 1 - u): the mirror ray r leaves a point at
       height h of a surface of Gaussian heights and of the resolved slope covariance;
-      Smith's height-dependent masking G = C(h)^Lambda(r) keeps it (`brdf.
-      smith_height_masking`: a trough's rays meet the next crest). A blocked ray sees the
+      Smith's height-dependent masking G = C(h)^Lambda keeps it (`brdf.
+      smith_height_masking`: a trough's rays meet the next crest), Lambda at r's
+      elevation widened by the lobe's spread of the reflected rays. A blocked ray sees the
       rough sea at r's elevation mirroring the sky toward r: the directional albedo of the
       whole spectrum's lobe at mu = r.y (as in `blocking`; the sea's dark body left out).
-      Without it the storm's foreground, where the long waves are resolved and the lobe
-      is narrow, read 1.24 of the reference.
     - The waves the lobe stands for (share u): its own Smith G2 masks them as if heights
       and slopes were uncorrelated; the per-view table measured on the frame's displaced
       surface (`blocking`) corrects that, weighted by u^4 (measured with the term above:
-      u^2, measured before it, took 4-6 % too much in the storm's mid sea and the away
-      foreground; tests/test_fast_vs_reference.py)."""
+      u^2 then reads 0.94 / 0.92 in the storm's mid sea and the away foreground, u^4
+      0.96 / 0.95; tests/test_fast_vs_reference.py)."""
     if sh.var_count == 0:
         return wp.vec3(1.0)
     total = sh.slope_cov[0]
@@ -403,10 +404,16 @@ def _sea_blocking(sh: ShadeParams, cov: wp.vec3, n: wp.vec3, v: wp.vec3, h: floa
         resolved = wp.vec3(wp.max(total[0] + extra - cov[0], 0.0),
                            wp.max(total[1] + extra - cov[1], 0.0), total[2] - cov[2])
         s2 = brdf.slope_variance_along(r, resolved)
+        # The lobe's slopes (deviation s_l along r) tilt the reflected rays by about 2 s_l
+        # about r: the masking is evaluated at the elevation sqrt(r.y^2 + 4 s_l^2). At the
+        # mirror elevation alone a far trough's grazing mirror ray under a wide lobe was
+        # masked as if all its light left at that grazing angle: dark dashes along the
+        # swell's troughs in the far sea of configs/default.yaml.
+        mu2 = wp.min(r[1] * r[1] + 4.0 * brdf.slope_variance_along(r, cov), MU_MAX2)
         # Smith's a = cot(theta_r) / sqrt(2 s2); past MASKING_A_MAX nothing is blocked.
-        if r[1] * r[1] < (MASKING_A_MAX * MASKING_A_MAX) * 2.0 * s2 * (1.0 - r[1] * r[1]):
-            g = brdf.smith_height_masking(brdf.beckmann_lambda(r[1], wp.sqrt(2.0 * s2)), h,
-                                          sh.height_sigma)
+        if mu2 < (MASKING_A_MAX * MASKING_A_MAX) * 2.0 * s2 * (1.0 - mu2):
+            g = brdf.smith_height_masking(brdf.beckmann_lambda(wp.sqrt(mu2), wp.sqrt(2.0 * s2)),
+                                          h, sh.height_sigma)
             whole = wp.sqrt(total[0] + total[1] + 2.0 * extra)
             sea = lobes.rough_albedo(sh.lobes, r[1], whole)
             factor = factor * (g + (1.0 - g) * sea)
