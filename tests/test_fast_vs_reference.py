@@ -121,6 +121,16 @@ Since then, measured and ruled out or kept:
   1.16 at 6, 1.15 at 11, 1.26 at 17, 1.32 at 27 deg (the projected-area weights without
   occlusion give 1.05-1.32: most of it is the spectrum's larger variance, the rest the
   visible faces leaning toward the eye at grazing views).
+By distance (this session, 192 x 108, 32 paths): the halo under 60 m reads 0.94, 60-150 m
+0.87, 150-400 m 0.82; with the glitter's Smith G2 set to 1 the same read 0.92 / 1.19 / 1.90
+(96 x 54). So beyond 60 m the halo hangs on Smith's masking of facets tilted toward the eye
+at grazing views, which keeps about 15 % too little there (the blocking table's "lean"
+above 1 at 8-20 deg views says the same of the sky); under 60 m it lacks the
+inter-reflections. A per-view-elevation table of the frame's exact visible glitter over
+the spectrum's lobe (transects, as `blocking`) was measured and not built: into the sun
+1.13-1.32, storm 1.19-1.63, calm 0.51-1.35, mostly the realised surface's smaller slope
+variance (the projected-area weights without occlusion give nearly the same), and the
+storm's halo is already 1.13.
 What of the filtered-normal + lobe model spreads the halo is not found yet."""
 BORDERLINE: dict[tuple[str, str], str] = {}
 """Regions measured at the 10 % edge. Measured at 16 paths a pixel the into-sun horizon
