@@ -186,7 +186,7 @@ MASKING_A_MAX = wp.constant(2.5)
 """Smith's a = cot(theta) / alpha of a mirror ray beyond which the resolved waves block
 none of it (`_sea_blocking`): Lambda(2.5) = 2e-5 [1]."""
 MU_MAX2 = wp.constant(0.998)
-"""Largest squared cosine of a masked ray's elevation (`_sea_blocking`) [1]."""
+"""Largest squared sine of a masked ray's elevation, r.y^2 (`_sea_blocking`) [1]."""
 GRAZING_MIN = wp.constant(0.02)
 """Floor on |d.y| in the footprint's elongation on the sea [1]."""
 HORIZON_DIP_MIN = wp.constant(1.0e-7)
