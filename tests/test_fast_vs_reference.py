@@ -131,7 +131,14 @@ the spectrum's lobe (transects, as `blocking`) was measured and not built: into 
 1.13-1.32, storm 1.19-1.63, calm 0.51-1.35, mostly the realised surface's smaller slope
 variance (the projected-area weights without occlusion give nearly the same), and the
 storm's halo is already 1.13.
-What of the filtered-normal + lobe model spreads the halo is not found yet."""
+What of the filtered-normal + lobe model spreads the halo is not found yet.
+The reference's inter-reflected sun (6-7 %) as the fast path could carry it (this
+session, 64 paths): a blocked mirror ray sees the rough sea, whose own glitter toward
+it (the whole spectrum's lobe about the up normal, viewed from r mirrored up) was added
+for the rays the resolved waves block: nothing measurable (the near sea's blocked rays
+point away from the sun); for the far sea's blocked share, taken from the blocking
+table: into-sun halo 0.89 -> 0.92, but the storm's halo 1.13 -> 1.17 and the into-sun
+horizon 1.05 -> 1.09. Not kept while the storm's skirt is too bright."""
 BORDERLINE: dict[tuple[str, str], str] = {}
 """Regions measured at the 10 % edge. Measured at 16 paths a pixel the into-sun horizon
 (0.91), the across and away foregrounds (0.90, 0.91) and the storm's mid sea (0.92) were
@@ -167,7 +174,20 @@ a weight in u stays: u^2 then, u^4 since the resolved waves mask their mirror ra
 elevation alone that masking took the storm's foreground to 1.01 and its halo to 1.07,
 but it also drew dark dashes along the far swell's troughs of the default view (grazing
 mirror rays under a wide lobe); at the lobe-widened elevation the storm's cells read as
-before (1.24 / 1.13): the storm's skirt is not the resolved waves' masking."""
+before (1.24 / 1.13): the storm's skirt is not the resolved waves' masking.
+How the masking's elevation moves the storm (this session, 64 paths, every other cell
+within 0.03 of the lobe-widened numbers): its 25 foreground pixels reflect low (mirror
+r.y 0.01-0.15) through a lobe as wide as the resolved slopes (0.116 / 0.118 per axis);
+at the mirror elevation alone the foreground reads 1.01 and the halo 1.07, at the
+lobe-widened elevation 1.25 / 1.13, and Smith's masking averaged over three quantiles of
+the lobe's reflected elevations above the horizon 1.18 / 1.10 (1.20 / 1.11 with the nodes
+weighted by the sky's radiance; the blocked rays' sea at 0.3 instead of its albedo moved
+nothing). So the reference's blocking there is what the mirror ray alone would suffer,
+more than the lobe's spread of the rays lets Smith take; on the frame's transects (5 cm,
+exact normals) Smith with the heights' correlation blocks more than the exact ray cast at
+mu 0.2-0.45 and less only at mu 0.05 (unblocked fraction of the low mirror rays,
+r.y < 0.05, exact / Smith: storm 0.04 / 0.26 at mu 0.05, 0.72 / 0.28 at mu 0.3; default
+0.10 / 0.37, 0.53 / 0.30), so Smith's bias does not explain it either."""
 
 
 def case_config(name: str):
