@@ -50,7 +50,7 @@ def _unit_profile(seed: int = 1):
     k = np.abs(rng.normal(0.0, math.sqrt(2.0), 3000))  # Gaussian correlation, length 1 m
     phase = rng.uniform(0.0, 2.0 * math.pi, k.size)
     h = np.zeros_like(s)
-    for kk, p in zip(k, phase):
+    for kk, p in zip(k, phase, strict=True):
         h += np.cos(kk * s + p)
     return ds, h / np.std(np.gradient(h, ds))
 
@@ -83,7 +83,7 @@ def test_against_ray_casting_on_a_gaussian_surface(slope_std, elevation):
     bias = pred.mean() - free.mean()
     assert 0.0 <= bias <= 0.09
     edges = np.quantile(h[start], [0.0, 0.25, 0.5, 0.75, 1.0])
-    for q, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+    for q, (a, b) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
         m = (h[start] >= a) & (h[start] <= b)
         diff = pred[m].mean() - free[m].mean()
         if q >= 2:
