@@ -21,7 +21,7 @@ init()
 
 from oceanwarp.config import ConfigError, load  # noqa: E402
 from oceanwarp.ocean import sampling  # noqa: E402
-from oceanwarp.render import camera, march, scene  # noqa: E402
+from oceanwarp.render import adaptive, camera, march, scene  # noqa: E402
 from oceanwarp.render.passes import PassRenderer  # noqa: E402
 from oceanwarp.render.renderer import Renderer  # noqa: E402
 from oceanwarp.schema import Camera, Config, Render, Scene, SceneObject  # noqa: E402
@@ -114,6 +114,22 @@ def test_the_march_of_a_list_of_groups_gives_the_rows_hits_bit_for_bit(objects):
         assert not np.any(b[~listed])
 
 
+@pytest.mark.parametrize("density", [0.0, 0.003, 0.3, 1.0])
+def test_the_device_built_group_list_is_the_hosts(density):
+    """`adaptive.DeviceGroupList` (CUDA's list: a prefix sum and a scatter on the device)
+    gives `group_list`'s entries, in order, for empty, sparse, dense and full flags, the
+    last group set or not; run here on the CPU device, whose scan is the same API."""
+    rng = np.random.default_rng(int(density * 1000) + 1)
+    shape = (37, 53)
+    flags = (rng.random(shape) < density).astype(np.int32)
+    if 0.0 < density < 1.0:
+        flags[-1, -1] = 1 - flags[-1, -1]
+    build = adaptive.DeviceGroupList(shape, "cpu")
+    got = build(wp.array(flags, dtype=wp.int32, device="cpu")).numpy()
+    np.testing.assert_array_equal(got, adaptive.group_list(flags))
+    assert got.size == int(flags.sum())
+
+
 def test_threshold_zero_refines_everything_and_one_sample_is_the_uniform_path():
     cfg, frame = config(samples=3), sea()
     ra, adaptive = render(with_render(cfg, adaptive_threshold=0.0), frame)
@@ -130,6 +146,8 @@ def test_threshold_zero_refines_everything_and_one_sample_is_the_uniform_path():
 
 
 def test_adaptive_frames_are_bit_identical_for_any_thread_count():
+    """One thread builds the refined list with `adaptive.DeviceGroupList` (as CUDA does),
+    two and three deal the host's list to the threads: the same frame bit for bit."""
     cfg, frame = config(w=72, h=44, samples=4), sea()
     r1, one = render(cfg, frame, threads=1)
     r2, two = render(cfg, frame, threads=2)

@@ -31,10 +31,11 @@ depends on neither the thread split nor the device):
    where the Laplacian gets 0.00562 at 0.394, before the centre was kept.)
 
 The refined groups are marched and shaded as a list (`march.launch_march`'s
-``group_list``, `renderer.shade_kernel`'s list mode), each group with the same arithmetic
-as in a uniform render (its hits are the rows' bit for bit), so a refined pixel is its
-centre and the uniform render's samples and an unrefined one the 1-spp render's pixel
-exactly (tests/test_adaptive.py).
+``group_list``, `renderer.shade_kernel`'s list mode; on the CPU dealt to the threads by
+`split_groups`, on CUDA built on the device by `DeviceGroupList`), each group with the
+same arithmetic as in a uniform render (its hits are the rows' bit for bit), so a refined
+pixel is its centre and the uniform render's samples and an unrefined one the 1-spp
+render's pixel exactly (tests/test_adaptive.py).
 
 Measured (README, Rendering; bench/bench_adaptive.py): on configs/default.yaml at 4 spp
 the adaptive frame's mean absolute error and FLIP against a 64-spp frame are no worse
@@ -147,6 +148,19 @@ def flagged_groups_kernel(flags: wp.array2d(dtype=wp.int32), lanes: int, row0: i
     groups[row, g] = any_flag
 
 
+@wp.kernel
+def scatter_flagged_kernel(flags: wp.array(dtype=wp.int32), offsets: wp.array(dtype=wp.int32),
+                           entries: wp.array(dtype=wp.int32), count: wp.array(dtype=wp.int32)):
+    """Entry ``offsets[i]`` of ``entries`` is i where ``flags[i]`` is set (``offsets`` the
+    exclusive prefix sum of ``flags``); ``count[0]`` the number set."""
+    i = wp.tid()
+    if flags[i] != 0:
+        entries[offsets[i]] = i
+    last = flags.shape[0] - 1
+    if i == last:
+        count[0] = offsets[last] + wp.where(flags[last] != 0, 1, 0)
+
+
 # ----------------------------------------------------------------------------- host
 
 
@@ -184,6 +198,32 @@ def group_list(groups: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.asarray(groups).reshape(-1)).astype(np.int32)
 
 
+class DeviceGroupList:
+    """`group_list` built where the groups are, without their copy to the host: an
+    exclusive prefix sum of the flags (`warp.utils.array_scan`) and a scatter of the
+    flagged indices (ascending, so the same entries as `group_list`); only their count
+    comes back. Used where one thread renders (always on CUDA, where the host's
+    ``flatnonzero`` of a 1080p frame's per-pixel groups, 2 M flags and 8 MB copied back,
+    took 5-6 ms of a 15 ms 4-spp frame on an H200)."""
+
+    def __init__(self, shape: tuple[int, int], device):
+        n = int(shape[0]) * int(shape[1])
+        self.device = device
+        self.offsets = wp.empty(n, dtype=wp.int32, device=device)
+        self.entries = wp.empty(n, dtype=wp.int32, device=device)
+        self.count = wp.zeros(1, dtype=wp.int32, device=device)
+
+    def __call__(self, groups: wp.array) -> wp.array:
+        """The refined groups of ``groups`` (2-D 0/1 flags) as sorted entries row *
+        groups + group, a view of this list's buffer."""
+        flat = groups.flatten()
+        wp.utils.array_scan(flat, self.offsets, inclusive=False)
+        wp.launch(scatter_flagged_kernel, dim=flat.shape[0],
+                  inputs=[flat, self.offsets, self.entries, self.count], device=self.device)
+        n = int(self.count.numpy()[0])
+        return self.entries[:n]
+
+
 def split_groups(entries: np.ndarray, parts: int, block: int) -> list[np.ndarray]:
     """``entries`` dealt to ``parts`` threads in blocks of ``block`` consecutive entries,
     round-robin (block b to thread b mod parts): the blocks are the same whatever the
@@ -209,5 +249,5 @@ def sample_counts(groups: np.ndarray, lanes: int, width: int, samples: int) -> n
     return np.where(px, float(samples), 1.0).astype(np.float32)
 
 
-__all__ = ["flagged_groups_rows", "group_list", "neighbour_laplacian_rows", "sample_counts",
-           "split_groups", "tonemapped_luminance", "tonemapped_luminance_rows"]
+__all__ = ["DeviceGroupList", "flagged_groups_rows", "group_list", "neighbour_laplacian_rows",
+           "sample_counts", "split_groups", "tonemapped_luminance", "tonemapped_luminance_rows"]

@@ -1247,7 +1247,6 @@ def water_single_table(light_dirs, light, b_w, b_p, g, k: float, sun_dir) -> np.
     return out.reshape(WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS, 3)
 
 
-@functools.lru_cache(maxsize=16)
 def _height_sigma(ocean) -> float:
     """Standard deviation of the sea's height [m], sqrt(m0) of its spectrum (0 for the
     models that do not render one)."""
@@ -1258,6 +1257,7 @@ def _height_sigma(ocean) -> float:
     return math.sqrt(max(spectrum.continuous_m0(ocean), 0.0))
 
 
+@functools.lru_cache(maxsize=16)
 def _fresnel_albedo(ior: float, samples: int = 1024) -> float:
     """2 int_0^1 F(mu) mu dmu of the exact dielectric Fresnel (0.066 for water)."""
     mu = (np.arange(samples) + 0.5) / samples
@@ -1351,6 +1351,10 @@ class Renderer:
             self._flags = wp.empty(shape, dtype=wp.int32, device=self.device)
             self._refined = wp.empty((self.height, groups), dtype=wp.int32,
                                      device=self.device)
+            # One thread (always on CUDA): the list is built where the flags are, in the
+            # order `split_groups` would give that one thread.
+            self._device_list = (adaptive.DeviceGroupList((self.height, groups), self.device)
+                                 if self.threads == 1 else None)
 
     # -- per frame -----------------------------------------------------------------
 
@@ -1766,10 +1770,14 @@ class Renderer:
                           for band in self._bands], "render", inline=False)
         parallel.run_all([functools.partial(self._groups_band, *band)
                           for band in self._bands], "render", inline=False)
-        self._refined_host = np.array(self._refined.numpy(), copy=True)
-        entries = adaptive.group_list(self._refined_host)
-        parts = adaptive.split_groups(entries, self.threads, march.BEAMS)
-        lists = [wp.array(p, dtype=wp.int32, device=self.device) for p in parts]
+        self._refined_host = None  # read back by `sample_counts` when asked for
+        if self._device_list is not None:
+            groups = self._device_list(self._refined)
+            lists = [groups] if groups.shape[0] > 0 else []
+        else:
+            entries = adaptive.group_list(self._refined_groups())
+            parts = adaptive.split_groups(entries, self.threads, march.BEAMS)
+            lists = [wp.array(p, dtype=wp.int32, device=self.device) for p in parts]
         parallel.run_all([functools.partial(self._refine, cam, mp, sh, fields, groups)
                           for groups in lists], "render", inline=False)
         return self._out
@@ -1781,8 +1789,14 @@ class Renderer:
         if not self.adaptive:
             return np.full((self.height, self.width), float(self.sample_params.samples),
                            dtype=np.float32)
-        return adaptive.sample_counts(self._refined_host, self.lanes, self.width,
+        return adaptive.sample_counts(self._refined_groups(), self.lanes, self.width,
                                       self.sample_params.samples + 1)
+
+    def _refined_groups(self) -> np.ndarray:
+        """The last frame's refined lane groups (height x groups, 0 / 1) on the host."""
+        if self._refined_host is None:
+            self._refined_host = np.array(self._refined.numpy(), copy=True)
+        return self._refined_host
 
     def refined_fraction(self) -> float:
         """Fraction of the last frame's pixels that adaptive sampling refined (1 without
