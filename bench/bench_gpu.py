@@ -5,7 +5,8 @@
 Times, on the device, a 1920x1080 frame of configs/default.yaml including the ocean
 at N = 512 (3 cascades, foam history) with full shading at 1 and 4 samples per pixel
 (median of several frames after warm-up, data staying on the device until the
-frame is copied back), 3840x2160 at 4 samples, the reference integrator
+frame is copied back), 3840x2160 at 4 samples (4 spp adaptive, the default, and
+uniform), the reference integrator
 (render/reference.py) converging a 1080p frame at 256 samples, and renders one 320x180
 frame on both the device and the CPU to report their SSIM. Needs only warp, numpy,
 pydantic, PyYAML, colour-science and scikit-image: no OpenImageIO or USD.
@@ -64,10 +65,14 @@ def run(quick: bool = False, device: str = "cuda:0") -> dict:
     base = ROOT / "configs" / "default.yaml"
     out = {"device": wp.get_device(device).name}
     n = 5 if quick else 20
-    sizes = [(1920, 1080, 1), (1920, 1080, 4), (3840, 2160, 4)]
-    for w, h, spp in sizes:
+    # (width, height, spp, adaptive): the default (adaptive at 4 spp) and uniform 4 spp,
+    # whose ratio says what adaptive sampling gains on this device.
+    sizes = [(1920, 1080, 1, True), (1920, 1080, 4, True), (1920, 1080, 4, False),
+             (3840, 2160, 4, True), (3840, 2160, 4, False)]
+    for w, h, spp, adaptive in sizes:
         cfg = config.load(base, [f"render.width={w}", f"render.height={h}",
-                                 f"render.samples={spp}", "ocean.resolution=512"])
+                                 f"render.samples={spp}", "ocean.resolution=512",
+                                 f"render.adaptive={str(adaptive).lower()}"])
         fr = FrameRenderer(cfg, device=device)
         fr.linear(0)  # compile and warm up
         sync = lambda: wp.synchronize_device(device)  # noqa: E731
@@ -82,9 +87,11 @@ def run(quick: bool = False, device: str = "cuda:0") -> dict:
         times = _time_frames(fr, range(1, n + 1), sync)  # plus the copy to the host
         for label, ts in (("on device", resident), ("with copy to host", times)):
             med = statistics.median(ts)
-            key = f"{h}p_{spp}spp_ms" + ("" if label == "on device" else "_to_host")
+            mode = "" if adaptive or spp == 1 else "_uniform"
+            key = f"{h}p_{spp}spp{mode}_ms" + ("" if label == "on device" else "_to_host")
             out[key] = {"median": med, "min": min(ts), "max": max(ts), "fps": 1000.0 / med}
-            print(f"{device} {w}x{h} {spp} spp, ocean N=512, {label}: median {med:.2f} ms "
+            kind = "" if spp == 1 else (" adaptive" if adaptive else " uniform")
+            print(f"{device} {w}x{h} {spp} spp{kind}, ocean N=512, {label}: median {med:.2f} ms "
                   f"(min {min(ts):.2f}, max {max(ts):.2f}) = {1000 / med:.0f} frames/s")
     if not quick:
         out["reference_1080p_256spp_s"] = _reference(config, FrameRenderer, base, device, sync)
