@@ -50,6 +50,38 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+REDELIVER_DELAY_S = 0.01
+"""Delay [s] before a swallowed interrupt is sent again (`redeliver_swallowed_interrupts`):
+long after the hook that schedules it has returned."""
+
+
+def redeliver_swallowed_interrupts():
+    """Install a `sys.unraisablehook` that sends again a Ctrl-C (or SIGTERM) whose
+    KeyboardInterrupt landed in a finalizer: Python prints such an exception as "Exception
+    ignored in ... __del__" and runs on, so a Ctrl-C that arrived while a Warp array was
+    being freed was lost and the command finished with exit 0 (seen once in CI on a
+    regress run). The signal is raised again a moment later from a helper thread (raised
+    at once, its handler would run inside this hook and be swallowed in turn); Python runs
+    the handler in the main thread, outside any finalizer. Returns the hook it replaced."""
+    import signal
+    import threading
+
+    previous = sys.unraisablehook
+
+    def hook(unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            terminated = isinstance(unraisable.exc_value, Terminated)
+            again = threading.Timer(REDELIVER_DELAY_S, signal.raise_signal,
+                                    (signal.SIGTERM if terminated else signal.SIGINT,))
+            again.daemon = True
+            again.start()
+            return
+        previous(unraisable)
+
+    sys.unraisablehook = hook
+    return previous
+
+
 # name -> module in oceanwarp.commands (with setup(parser) and run(args, console)), help.
 COMMANDS = [
     ("render", "render", "render frames of a config to EXR and PNG"),
@@ -122,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _on_sigterm)
+        redeliver_swallowed_interrupts()
 
     try:
         if hasattr(args, "device"):

@@ -258,6 +258,25 @@ def test_long_run_memory_and_kernel_cache_stay_flat(tmp_path, frames):
     assert _kernel_cache_files() == cache0
 
 
+def test_a_ctrl_c_that_lands_in_a_finalizer_is_not_lost():
+    """A KeyboardInterrupt raised inside ``__del__`` is only printed by Python ("Exception
+    ignored"); the CLI's hook sends the signal again so the main thread still stops."""
+    from oceanwarp import cli
+
+    class Freed:
+        def __del__(self):
+            raise KeyboardInterrupt
+
+    previous = cli.redeliver_swallowed_interrupts()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            Freed()  # freed at once: its interrupt is swallowed, then sent again
+            for _ in range(200):
+                time.sleep(0.005)
+    finally:
+        sys.unraisablehook = previous
+
+
 def test_sigint_during_regress_stops_cleanly_and_spares_goldens(tmp_path):
     import hashlib
 
