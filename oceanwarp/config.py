@@ -11,6 +11,7 @@ import difflib
 import hashlib
 import json
 import math
+import re
 import typing
 from dataclasses import dataclass, field
 from enum import Enum
@@ -291,9 +292,13 @@ def _load_file(path: Path, issues: list[ConfigIssue], stack: tuple[Path, ...],
 # --------------------------------------------------------------------------- overrides
 
 
+OVERRIDE_PREFIX = "<--set "
+"""How the location of a value given with ``--set`` names its source (`parse_override`)."""
+
+
 def parse_override(text: str, index: int, issues: list[ConfigIssue]) -> Document | None:
     """`key.path=value` -> a Document holding only that key, value parsed as YAML."""
-    src = f"<--set {text}>"
+    src = f"{OVERRIDE_PREFIX}{text}>"
     key, eq, value = text.partition("=")
     key = key.strip()
     if not eq or not key:
@@ -484,6 +489,25 @@ def _locate(doc: Document, path: Path_, key: bool) -> Location:
     return doc.values.get((), Location("<config>", 1, 1))
 
 
+def _named_field(doc: Document, path: Path_, message: str) -> Location | None:
+    """Where an error about a whole mapping (a model-level check such as "look_at must
+    differ from position") is best pointed: at a field of it that the message names, one
+    given with ``--set`` before one from a file (the override is what the user just
+    changed), else the one named first; None when the message names none of its keys."""
+    node = doc.data
+    for seg in path:
+        node = node.get(seg) if isinstance(node, dict) else None
+    if not isinstance(node, dict):
+        return None
+    named = []
+    for key in node:
+        m = re.search(rf"\b{re.escape(key)}\b", message)
+        where = doc.values.get((*path, key))
+        if m and where is not None:
+            named.append((not where.file.startswith(OVERRIDE_PREFIX), m.start(), where))
+    return min(named, key=lambda n: n[:2])[2] if named else None
+
+
 def validate_document(doc: Document) -> tuple[Config | None, list[ConfigIssue]]:
     try:
         return Config.model_validate(doc.data), []
@@ -501,6 +525,8 @@ def validate_document(doc: Document) -> tuple[Config | None, list[ConfigIssue]]:
             continue
         seen[path] = len(issues)
         loc = _locate(doc, path, key=err["type"] == "extra_forbidden")
+        if err["type"] == "value_error":
+            loc = _named_field(doc, path, err["msg"]) or loc
         issues.append(ConfigIssue(loc, format_path(path), _describe(err, path)))
     return None, issues
 

@@ -130,6 +130,23 @@ def test_set_overrides_parse_yaml_and_validate(write_config):
     assert "expected --set key.path=value" in str(e.value)
 
 
+def test_a_check_across_fields_points_at_the_field_that_was_set(write_config):
+    """An error about a whole mapping (a model-level check) names the line of the field
+    its message names, the --set that changed it first: not the mapping's own key."""
+    p = write_config("camera:\n  position: [0, 5, 0]\n  look_at: [0, 2, -50]\n"
+                     "  keys:\n    - {time: 2.0, fov: 40.0}\n    - {time: 1.0, fov: 45.0}\n")
+    with pytest.raises(config.ConfigError) as e:
+        config.load(p, ["camera.keys=[]", "camera.look_at=[0, 5, 0]"])
+    assert str(e.value) == ("<--set camera.look_at=[0, 5, 0]>:1:16: camera: look_at must "
+                            "differ from position")
+    with pytest.raises(config.ConfigError) as e:
+        config.load(p, ["camera.keys=[]", "camera.position=[0, 2, -50]"])
+    assert str(e.value).startswith("<--set camera.position=[0, 2, -50]>:1:17: camera: ")
+    with pytest.raises(config.ConfigError) as e:
+        config.load(p)
+    assert str(e.value) == f"{p}:5:5: camera: keys must be in increasing time order"
+
+
 def test_config_command_round_trips(tmp_path, capsys):
     src = ROOT / "configs" / "default.yaml"
     assert cli.main(["config", str(src), "--set", "sun.elevation=12.5"]) == 0
