@@ -95,3 +95,83 @@ def test_blackbody_2000_is_orange_and_ordering_with_temperature():
     assert np.all(np.diff(ratios) > 0.0)
     with pytest.raises(ValueError):
         optics.blackbody_rgb(0.0)
+
+
+def _colour_reference(wavelengths, values, illuminant):
+    """colour-science's own integration of ``values`` (n, k) on the module's grid."""
+    import colour
+
+    shape = colour.SpectralShape(*optics.SPECTRAL_RANGE_NM, optics.SPECTRAL_STEP_NM)
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"].copy().align(shape)
+    grid = cmfs.wavelengths
+    resampled = np.stack([np.interp(grid, wavelengths, values[:, j])
+                          for j in range(values.shape[1])], axis=1)
+    msds = colour.MultiSpectralDistributions(resampled, grid)
+    if illuminant is None:
+        return np.asarray(colour.msds_to_XYZ(msds, cmfs, method="Integration", k=1.0))
+    d65 = colour.SDS_ILLUMINANTS[illuminant].copy().align(shape)
+    return np.asarray(colour.msds_to_XYZ(msds, cmfs, d65, method="Integration")) / 100.0
+
+
+@pytest.mark.parametrize("illuminant", [None, "D65"])
+def test_kept_colour_tables_integrate_as_colour_science_does(illuminant):
+    """`spectra_to_xyz` through the kept per-wavelength weights equals colour-science's
+    msds_to_XYZ of the same spectra (random ones, another sampling) to 1e-12 relative,
+    and `xyz_to_linear_srgb` its XYZ_to_RGB."""
+    import colour
+
+    rng = np.random.default_rng(3)
+    wl = np.linspace(360.0, 760.0, 97)
+    values = rng.random((wl.size, 5))
+    got = optics.spectra_to_xyz(wl, values, illuminant=illuminant)
+    ref = _colour_reference(wl, values, illuminant).reshape(-1, 3)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    xyz = rng.random((4, 3))
+    np.testing.assert_allclose(
+        optics.xyz_to_linear_srgb(xyz),
+        colour.XYZ_to_RGB(xyz, colour.RGB_COLOURSPACES["sRGB"], apply_cctf_encoding=False),
+        rtol=1e-13, atol=1e-15)
+    w, v = optics.blackbody_spectrum(5000.0)
+    sd = colour.sd_blackbody(5000.0, colour.SpectralShape(*optics.SPECTRAL_RANGE_NM,
+                                                          optics.SPECTRAL_STEP_NM))
+    np.testing.assert_allclose(v, sd.values, rtol=1e-12)
+    np.testing.assert_array_equal(w, sd.wavelengths)
+
+
+def test_colour_tables_are_kept_between_processes_and_survive_a_bad_file(tmp_path):
+    """A fresh process with the tables in its kernel cache renders its colours without
+    importing colour-science (2-2.5 s of every start-up); a truncated file is computed
+    again and replaced; an unwritable cache only means computing them each time."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import sys; from oceanwarp.render import optics; "
+             "xyz = optics.spectra_to_xyz(*optics.pure_water_absorption(), 'D65'); "
+             "optics.blackbody_spectrum(5778.0); "
+             "print('colour' in sys.modules, repr(xyz.tolist()))")
+    env = dict(os.environ, OCEANWARP_KERNEL_CACHE=str(tmp_path / "cache"))
+
+    def run():
+        out = subprocess.run([sys.executable, "-c", probe], env=env, check=True,
+                             capture_output=True, text=True).stdout.split(None, 1)
+        return out[0] == "True", out[1]
+
+    imported, first = run()
+    assert imported  # the first process computes them with colour-science
+    files = sorted((tmp_path / "cache").rglob("oceanwarp-tables/*.npz"))  # (Warp's version/)
+    assert [f.name.split("-")[0] for f in files] == ["blackbody", "colour"]
+    imported, again = run()
+    assert not imported and again == first
+    colour_file = files[1]
+    colour_file.write_bytes(colour_file.read_bytes()[:100])  # truncated
+    imported, mended = run()
+    assert imported and mended == first
+    assert not run()[0]  # replaced by a whole file
+    assert not list(colour_file.parent.glob("*.tmp*"))
+    blocked = tmp_path / "ro" / colour_file.parent.relative_to(tmp_path / "cache")
+    blocked.parent.mkdir(parents=True)
+    blocked.write_text("a file where the tables' folder would be")
+    env["OCEANWARP_KERNEL_CACHE"] = str(tmp_path / "ro")
+    imported, ro = run()
+    assert imported and ro == first

@@ -64,6 +64,21 @@ def test_henyey_greenstein_backscatter_matches_quadrature():
     assert float(optics.henyey_greenstein_backscatter(g)) == pytest.approx(0.01, rel=1e-9)
 
 
+@pytest.mark.parametrize("ratio", [1e-5, 1e-3, 0.005, 0.0183, 0.05, 0.2, 0.45, 0.4999, 0.5])
+def test_henyey_greenstein_g_inverts_the_backscatter_like_a_root_finder(ratio):
+    """The closed form (a cubic's root) against scipy's brentq on B(g) = r, 1e-8 in g."""
+    from scipy.optimize import brentq
+
+    g = optics.henyey_greenstein_g(ratio)
+    expected = 0.0 if ratio == 0.5 else brentq(
+        lambda x: float(optics.henyey_greenstein_backscatter(x)) - ratio, 0.0, 1.0 - 1e-12,
+        xtol=1e-14)
+    assert 0.0 <= g < 1.0
+    assert g == pytest.approx(expected, abs=1e-8)
+    with pytest.raises(ValueError, match="backscatter ratio"):
+        optics.henyey_greenstein_g(0.6)
+
+
 def _band_scattering(m):
     """The channel means of b (`band_average_rgb`) before the equivalent scaling."""
     k = np.asarray(m.scattering_scale)

@@ -15,7 +15,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import math
+import os
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import warp as wp
@@ -81,32 +85,103 @@ def _import_colour():
     return colour
 
 
-@functools.lru_cache(maxsize=1)
-def _observer():
-    """(wavelengths, CMFs (n, 3), D65 SPD (n,)) on the integration grid."""
+COLOUR_TABLES_VERSION = 1
+"""Format of the colour-science tables file (`colour_tables`); part of its name."""
+
+
+def _tables_path(name: str) -> Path | None:
+    """The file that keeps the colour-science results ``name`` between processes: in the
+    kernel cache (``OCEANWARP_KERNEL_CACHE`` moves both), named after colour-science's
+    version and the integration grid; None where Warp has no cache folder."""
+    from importlib import metadata
+
+    from oceanwarp.util import warp_runtime
+
+    folder = warp_runtime.init().config.kernel_cache_dir
+    if not folder:
+        return None
+    try:
+        version = metadata.version("colour-science")
+    except metadata.PackageNotFoundError:  # pragma: no cover - a hard dependency
+        return None
+    key = repr((COLOUR_TABLES_VERSION, version, SPECTRAL_RANGE_NM, SPECTRAL_STEP_NM,
+                _CMFS_NAME))
+    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
+    return Path(folder) / "oceanwarp-tables" / f"{name}-{digest}.npz"
+
+
+def _kept(name: str, compute) -> dict[str, np.ndarray]:
+    """``compute()`` (a dict of arrays from colour-science), read from its file
+    (`_tables_path`) when one is there, else computed and written atomically for the next
+    process; a missing, unreadable or unwritable file only means computing it again."""
+    path = _tables_path(name)
+    if path is not None:
+        try:
+            with np.load(path) as f:
+                return {k: f[k].copy() for k in f.files}
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            pass
+    arrays = compute()
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+            np.savez(tmp, **arrays)
+            os.replace(tmp, path)
+        except OSError:
+            pass
+    return arrays
+
+
+def _colour_tables_from_colour() -> dict[str, np.ndarray]:
+    """What colour-science gives on the integration grid (`colour_tables`)."""
     colour = _import_colour()
     shape = colour.SpectralShape(*SPECTRAL_RANGE_NM, SPECTRAL_STEP_NM)
     cmfs = colour.MSDS_CMFS[_CMFS_NAME].copy().align(shape)
     d65 = colour.SDS_ILLUMINANTS["D65"].copy().align(shape)
-    return cmfs.wavelengths.copy(), cmfs.values.copy(), d65.values.copy()
+    grid = cmfs.wavelengths.copy()
+    # msds_to_XYZ's integration is linear in the spectrum: its result for each unit
+    # impulse of the grid is that wavelength's weight, W (n, 3), so XYZ = S^T W exactly.
+    impulses = colour.MultiSpectralDistributions(np.eye(grid.size), grid)
+    emission = colour.msds_to_XYZ(impulses, cmfs, method="Integration", k=1.0)
+    lit = colour.msds_to_XYZ(impulses, cmfs, d65, method="Integration") / 100.0
+    srgb = colour.RGB_COLOURSPACES["sRGB"].matrix_XYZ_to_RGB
+    return {"grid": grid, "cmfs": cmfs.values.copy(), "d65": d65.values.copy(),
+            "emission": np.asarray(emission, dtype=np.float64).reshape(grid.size, 3),
+            "d65_lit": np.asarray(lit, dtype=np.float64).reshape(grid.size, 3),
+            "xyz_to_srgb": np.asarray(srgb, dtype=np.float64)}
+
+
+@functools.lru_cache(maxsize=1)
+def colour_tables() -> dict[str, np.ndarray]:
+    """colour-science's observer, D65, integration weights and sRGB matrix on the
+    integration grid: ``grid`` (n,) [nm], ``cmfs`` (n, 3), ``d65`` (n,), ``emission`` and
+    ``d65_lit`` (n, 3: `spectra_to_xyz`'s weights per wavelength without and with the
+    illuminant), ``xyz_to_srgb`` (3, 3).
+
+    Importing colour-science takes 2-2.5 s (it loads its plotting module), most of a
+    render's start-up once the kernels are compiled; these tables are all a render needs
+    of it, so they are computed by colour-science once and kept in the kernel cache
+    (`_kept`; written atomically, recomputed when missing or unreadable).
+    tests/test_optics.py holds them to colour-science itself."""
+    return _kept("colour", _colour_tables_from_colour)
+
+
+def _observer():
+    """(wavelengths, CMFs (n, 3), D65 SPD (n,)) on the integration grid."""
+    t = colour_tables()
+    return t["grid"], t["cmfs"], t["d65"]
 
 
 def xyz_to_linear_srgb(xyz: np.ndarray) -> np.ndarray:
-    """CIE XYZ (D65 white) -> linear sRGB, through colour-science, no transfer function."""
-    colour = _import_colour()
-    return np.asarray(
-        colour.XYZ_to_RGB(
-            np.asarray(xyz, dtype=np.float64),
-            colour.RGB_COLOURSPACES["sRGB"],
-            apply_cctf_encoding=False,
-        )
-    )
+    """CIE XYZ (D65 white) -> linear sRGB, no transfer function: colour-science's sRGB
+    matrix (colour.XYZ_to_RGB with the space's own D65 white adapts nothing)."""
+    return np.asarray(xyz, dtype=np.float64) @ xyz_to_linear_srgb_matrix().T
 
 
 def xyz_to_linear_srgb_matrix() -> np.ndarray:
     """The 3x3 matrix M with rgb = M @ xyz for linear sRGB (colour-science's sRGB space)."""
-    colour = _import_colour()
-    return np.asarray(colour.RGB_COLOURSPACES["sRGB"].matrix_XYZ_to_RGB, dtype=np.float64)
+    return colour_tables()["xyz_to_srgb"].copy()
 
 
 def spectra_to_xyz(
@@ -122,20 +197,23 @@ def spectra_to_xyz(
     absolute scale is arbitrary, normalise the result yourself.
     Returns XYZ with shape (3,) or (n_spectra, 3).
     """
-    colour = _import_colour()
-    grid, _, _ = _observer()
+    tables = colour_tables()
+    grid = tables["grid"]
     values = np.asarray(values, dtype=np.float64)
     single = values.ndim == 1
     table = values[:, None] if single else values
     resampled = np.stack(
         [np.interp(grid, wavelengths_nm, table[:, j]) for j in range(table.shape[1])], axis=1
     )
-    shape = colour.SpectralShape(*SPECTRAL_RANGE_NM, SPECTRAL_STEP_NM)
-    cmfs = colour.MSDS_CMFS[_CMFS_NAME].copy().align(shape)
-    msds = colour.MultiSpectralDistributions(resampled, grid)
     if illuminant is None:
-        xyz = colour.msds_to_XYZ(msds, cmfs, method="Integration", k=1.0)
+        xyz = resampled.T @ tables["emission"]
+    elif illuminant == "D65":
+        xyz = resampled.T @ tables["d65_lit"]
     else:
+        colour = _import_colour()
+        shape = colour.SpectralShape(*SPECTRAL_RANGE_NM, SPECTRAL_STEP_NM)
+        cmfs = colour.MSDS_CMFS[_CMFS_NAME].copy().align(shape)
+        msds = colour.MultiSpectralDistributions(resampled, grid)
         sd_illuminant = colour.SDS_ILLUMINANTS[illuminant].copy().align(shape)
         xyz = colour.msds_to_XYZ(msds, cmfs, sd_illuminant, method="Integration") / 100.0
     xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
@@ -219,10 +297,19 @@ def blackbody_spectrum(temperature_k: float) -> tuple[np.ndarray, np.ndarray]:
     """
     if not temperature_k > 0.0:
         raise ValueError(f"temperature_k must be > 0, got {temperature_k}")
-    colour = _import_colour()
-    shape = colour.SpectralShape(*SPECTRAL_RANGE_NM, SPECTRAL_STEP_NM)
-    sd = colour.sd_blackbody(float(temperature_k), shape)
-    return sd.wavelengths.copy(), sd.values.copy()
+    t = _blackbody(float(temperature_k))
+    return t["wavelengths"].copy(), t["radiance"].copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _blackbody(temperature_k: float) -> dict[str, np.ndarray]:
+    def compute():
+        colour = _import_colour()
+        shape = colour.SpectralShape(*SPECTRAL_RANGE_NM, SPECTRAL_STEP_NM)
+        sd = colour.sd_blackbody(temperature_k, shape)
+        return {"wavelengths": sd.wavelengths.copy(), "radiance": sd.values.copy()}
+
+    return _kept(f"blackbody-{temperature_k!r}", compute)
 
 
 @functools.lru_cache(maxsize=64)
@@ -383,16 +470,25 @@ def henyey_greenstein_backscatter(g):
 
 
 def henyey_greenstein_g(backscatter_ratio: float) -> float:
-    """The HG asymmetry g in [0, 1) whose backscattered fraction is ``backscatter_ratio``."""
-    from scipy.optimize import brentq
+    """The HG asymmetry g in [0, 1) whose backscattered fraction is ``backscatter_ratio``.
 
+    B(g) = (1 - g) / (2 g) ((1 + g) / sqrt(1 + g^2) - 1) = r is algebraic: with c = 1 - 2r,
+    squaring (1 + g) / sqrt(1 + g^2) = 1 + 2 g r / (1 - g) and dividing by g leaves the
+    cubic (c^2 - 1) g^3 - 2 c g^2 + (c^2 + 3) g - 2 c = 0, whose root in [0, 1) that
+    satisfies B(g) = r is g (`numpy.roots`; squaring may add roots, so the one with the
+    smallest residual is taken). Held to scipy's brentq on B in tests/test_optics.py
+    (scipy.optimize itself takes a second to import, paid by every render)."""
     r = float(backscatter_ratio)
     if not 0.0 < r <= 0.5:
         raise ValueError(f"backscatter ratio must be in (0, 0.5], got {r}")
     if r == 0.5:
         return 0.0
-    return float(brentq(lambda g: float(henyey_greenstein_backscatter(g)) - r, 0.0,
-                        1.0 - 1e-12, xtol=1e-12))
+    c = 1.0 - 2.0 * r
+    roots = np.roots([c * c - 1.0, -2.0 * c, c * c + 3.0, -2.0 * c])
+    real = roots[np.abs(roots.imag) <= 1e-7 * np.maximum(np.abs(roots), 1.0)].real
+    real = np.clip(real[(real > -1e-9) & (real < 1.0 + 1e-9)], 0.0, 1.0 - 1e-12)
+    residual = np.abs(henyey_greenstein_backscatter(real) - r)
+    return float(real[np.argmin(residual)])
 
 
 @dataclasses.dataclass(frozen=True)
