@@ -205,6 +205,37 @@ def test_lut_is_within_one_code_of_ocio(view):
     np.testing.assert_array_equal(got[-3], 0.0)
 
 
+def test_a_builtin_configs_lut_is_kept_between_processes_and_a_files_is_not(
+        agx_config, tmp_path, monkeypatch):
+    """The LUT of an ``ocio://`` config is baked once per machine (kept in the kernel
+    cache, `table_cache`) and read back bit for bit; a config file's, which may name LUT
+    files of its own, is baked by every process and never kept."""
+    import warp as wp
+
+    from oceanwarp.util import table_cache
+
+    monkeypatch.setattr(wp.config, "kernel_cache_dir", str(tmp_path))
+    builtin = ocio.resolve(STUDIO, None, RAW, "", "aces")
+    own = ocio.resolve(agx_config, None, None, "", "none")
+    colour._baked.cache_clear()
+    baked = colour.bake(builtin, 17)
+    assert len(list((tmp_path / table_cache.FOLDER).glob("ocio-lut-*.npz"))) == 1
+    colour.bake(own, 17)
+    assert len(list((tmp_path / table_cache.FOLDER).glob("*.npz"))) == 1  # not the file's
+    colour._baked.cache_clear()
+
+    def no_bake(*_args):
+        raise AssertionError("baked again")
+
+    monkeypatch.setattr(colour, "_bake_now", no_bake)
+    kept = colour.bake(builtin, 17)  # a "new process": read back, not baked
+    np.testing.assert_array_equal(kept, baked)
+    assert kept.dtype == np.float32 and kept.shape == (17, 17, 17, 3)
+    with pytest.raises(AssertionError, match="baked again"):
+        colour.bake(own, 17)
+    colour._baked.cache_clear()
+
+
 def test_exact_mode_is_ocio_itself_and_lut_input_is_the_half_exr():
     t = ocio.resolve(STUDIO, None, None, "", "aces")
     rgb = np.random.default_rng(1).uniform(0, 3, (8, 9, 3)).astype(np.float32)

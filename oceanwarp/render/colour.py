@@ -10,8 +10,9 @@ does to the EXR (README, Colour).
 
 OCIO itself (OpenImageIO's ``ImageBufAlgo.ociodisplay``) takes about 2.4 s for a 1080p
 frame with the ACES 2.0 view on 2 cores, so the transform is baked once per
-(config, display, view, look, size) and process into a 3D LUT that a Warp kernel
-applies (`LUT_SIZE`^3 lattice points, tetrahedral interpolation):
+(config, display, view, look, size) and process -- for OCIO's built-in ``ocio://``
+configs once per machine, kept in the kernel cache (`bake`) -- into a 3D LUT that a Warp
+kernel applies (`LUT_SIZE`^3 lattice points, tetrahedral interpolation):
 
 - Shaper: each channel x >= 0 indexes the lattice at a piecewise-linear log2 of
   x + `SHAPER_OFFSET` (the float's bits, `Shaper`): node 0 is x = 0 (black exact), the
@@ -40,7 +41,7 @@ import numpy as np
 import warp as wp
 
 from oceanwarp.render import tonemap
-from oceanwarp.util import ocio, parallel, warp_runtime
+from oceanwarp.util import ocio, parallel, table_cache, warp_runtime
 
 CPU_FLAGS = warp_runtime.cpu_flags("-march=native -ffp-contract=fast")
 """CPU compiler flags of the LUT kernel (those of the shading kernels)."""
@@ -117,17 +118,37 @@ def ocio_apply(rgb: np.ndarray, t: ocio.DisplayTransform) -> np.ndarray:
 _BAKE_LOCK = threading.Lock()
 
 
-@functools.cache
-def _baked(t: ocio.DisplayTransform, size: int) -> np.ndarray:
+LUT_FORMAT_VERSION = 1
+"""Layout of a kept LUT (the `Shaper` lattice, [r, g, b] -> rgb float32); part of its key."""
+BUILTIN_CONFIG_PREFIX = "ocio://"
+"""OCIO's built-in configs (``ocio://...``): fixed for an OCIO release, so their LUTs are
+kept between processes; a config file (which may name LUT files of its own) is baked
+anew by every process."""
+
+
+def _bake_now(t: ocio.DisplayTransform, size: int) -> np.ndarray:
     x = Shaper(size).nodes()
     grid = np.stack(np.meshgrid(x, x, x, indexing="ij"), axis=-1)  # [r, g, b] -> rgb
-    return np.clip(ocio_apply(grid, t), 0.0, 1.0)
+    return np.clip(ocio_apply(grid, t), 0.0, 1.0).astype(np.float32)
+
+
+@functools.cache
+def _baked(t: ocio.DisplayTransform, size: int) -> np.ndarray:
+    if not (t.config or "").startswith(BUILTIN_CONFIG_PREFIX):
+        return _bake_now(t, size)
+    import OpenImageIO as oiio
+
+    key = (LUT_FORMAT_VERSION, oiio.__version__, oiio.get_string_attribute(
+        "opencolorio_version"), t.config, t.display, t.view, t.look, t.working_space, size,
+        SHAPER_OFFSET)
+    return table_cache.kept("ocio-lut", key, lambda: {"lut": _bake_now(t, size)})["lut"]
 
 
 def bake(t: ocio.DisplayTransform, size: int = LUT_SIZE) -> np.ndarray:
     """The (size, size, size, 3) LUT of `t` on the `Shaper` lattice, indexed [r, g, b]:
-    OCIO's output at each node, clipped to [0, 1]. Made once per process (about 1 s at
-    65^3 for the ACES 2.0 view on 2 cores)."""
+    OCIO's output at each node, clipped to [0, 1]. Made once per process (0.2-0.4 s at
+    65^3 for the ACES 2.0 view on 2 cores), and for OCIO's built-in configs once per
+    machine: kept in the kernel cache (`oceanwarp.util.table_cache`)."""
     with _BAKE_LOCK:
         return _baked(t, size)
 

@@ -15,14 +15,12 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import math
-import os
-import zipfile
-from pathlib import Path
 
 import numpy as np
 import warp as wp
+
+from oceanwarp.util import table_cache
 
 # Pope, R. M. and Fry, E. S. (1997), "Absorption spectrum (380-700 nm) of pure water.
 # II. Integrating cavity measurements", Applied Optics 36(33), 8710-8723, Table 3.
@@ -89,48 +87,14 @@ COLOUR_TABLES_VERSION = 1
 """Format of the colour-science tables file (`colour_tables`); part of its name."""
 
 
-def _tables_path(name: str) -> Path | None:
-    """The file that keeps the colour-science results ``name`` between processes: in the
-    kernel cache (``OCEANWARP_KERNEL_CACHE`` moves both), named after colour-science's
-    version and the integration grid; None where Warp has no cache folder."""
+def _kept(name: str, compute) -> dict[str, np.ndarray]:
+    """``compute()`` kept between processes (`table_cache.kept`), keyed by
+    colour-science's version and this module's integration grid."""
     from importlib import metadata
 
-    from oceanwarp.util import warp_runtime
-
-    folder = warp_runtime.init().config.kernel_cache_dir
-    if not folder:
-        return None
-    try:
-        version = metadata.version("colour-science")
-    except metadata.PackageNotFoundError:  # pragma: no cover - a hard dependency
-        return None
-    key = repr((COLOUR_TABLES_VERSION, version, SPECTRAL_RANGE_NM, SPECTRAL_STEP_NM,
-                _CMFS_NAME))
-    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
-    return Path(folder) / "oceanwarp-tables" / f"{name}-{digest}.npz"
-
-
-def _kept(name: str, compute) -> dict[str, np.ndarray]:
-    """``compute()`` (a dict of arrays from colour-science), read from its file
-    (`_tables_path`) when one is there, else computed and written atomically for the next
-    process; a missing, unreadable or unwritable file only means computing it again."""
-    path = _tables_path(name)
-    if path is not None:
-        try:
-            with np.load(path) as f:
-                return {k: f[k].copy() for k in f.files}
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-            pass
-    arrays = compute()
-    if path is not None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-            np.savez(tmp, **arrays)
-            os.replace(tmp, path)
-        except OSError:
-            pass
-    return arrays
+    key = (COLOUR_TABLES_VERSION, metadata.version("colour-science"), SPECTRAL_RANGE_NM,
+           SPECTRAL_STEP_NM, _CMFS_NAME)
+    return table_cache.kept(name, key, compute)
 
 
 def _colour_tables_from_colour() -> dict[str, np.ndarray]:
@@ -162,7 +126,7 @@ def colour_tables() -> dict[str, np.ndarray]:
     Importing colour-science takes 2-2.5 s (it loads its plotting module), most of a
     render's start-up once the kernels are compiled; these tables are all a render needs
     of it, so they are computed by colour-science once and kept in the kernel cache
-    (`_kept`; written atomically, recomputed when missing or unreadable).
+    (`oceanwarp.util.table_cache`; recomputed when missing or unreadable).
     tests/test_optics.py holds them to colour-science itself."""
     return _kept("colour", _colour_tables_from_colour)
 
