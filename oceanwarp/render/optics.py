@@ -2,7 +2,9 @@
 
 Everything here runs once per configuration on the host (numpy + colour-science) and
 hands small tables or coefficients to the kernels. colour-science takes seconds to
-import, so it is imported inside the functions and results are cached.
+import, so it is imported inside the functions, and what a render needs of it (the
+observer's integration weights, D65, the sRGB matrix, blackbody spectra) is computed by
+it once per machine and kept (`colour_tables`, `oceanwarp.util.table_cache`).
 
 Colour conventions: CIE 1931 2 degree observer, illuminant D65, linear sRGB primaries
 (``colour.RGB_COLOURSPACES['sRGB']``, no transfer function) -- the renderer's working
