@@ -139,8 +139,8 @@ def _baked(t: ocio.DisplayTransform, size: int) -> np.ndarray:
     import OpenImageIO as oiio
 
     key = (LUT_FORMAT_VERSION, oiio.__version__, oiio.get_string_attribute(
-        "opencolorio_version"), t.config, t.display, t.view, t.look, t.working_space, size,
-        SHAPER_OFFSET)
+        "opencolorio_version"), table_cache.source_digest(__file__), t.config, t.display,
+        t.view, t.look, t.working_space, size)
     return table_cache.kept("ocio-lut", key, lambda: {"lut": _bake_now(t, size)})["lut"]
 
 

@@ -91,11 +91,12 @@ COLOUR_TABLES_VERSION = 1
 
 def _kept(name: str, compute) -> dict[str, np.ndarray]:
     """``compute()`` kept between processes (`table_cache.kept`), keyed by
-    colour-science's version and this module's integration grid."""
+    colour-science's version, this module's source and its integration grid."""
     from importlib import metadata
 
-    key = (COLOUR_TABLES_VERSION, metadata.version("colour-science"), SPECTRAL_RANGE_NM,
-           SPECTRAL_STEP_NM, _CMFS_NAME)
+    key = (COLOUR_TABLES_VERSION, metadata.version("colour-science"),
+           table_cache.source_digest(__file__), SPECTRAL_RANGE_NM, SPECTRAL_STEP_NM,
+           _CMFS_NAME)
     return table_cache.kept(name, key, compute)
 
 

@@ -6,8 +6,9 @@ alone takes 2-2.5 s) and the OCIO display LUT of a built-in config (`render.colo
 `kept(name, key, compute)` returns ``compute()`` -- a dict of numpy arrays -- read from
 ``<kernel cache>/oceanwarp-tables/<name>-<hash of key>.npz`` when that file is there,
 else computed and written there atomically (a temporary file, then a rename) for the
-next process. The key must hold everything the arrays depend on (library versions
-included). A missing, unreadable or truncated file, or a cache that cannot be written,
+next process. The key must hold everything the arrays depend on: library versions and
+`source_digest` of the module that computes them (so that editing that code never
+reads an old table). A missing, unreadable or truncated file, or a cache that cannot be written,
 only means computing the arrays again; ``OCEANWARP_KERNEL_CACHE`` moves this folder with
 the kernels, and deleting it is always safe.
 """
@@ -24,6 +25,15 @@ import numpy as np
 
 FOLDER = "oceanwarp-tables"
 """Sub-folder of the kernel cache that holds the kept tables."""
+
+
+def source_digest(module_file: str) -> str:
+    """A digest of a module's source file, for the keys of the tables it computes
+    ("unreadable" where the source is not a file, as in a zipped install)."""
+    try:
+        return hashlib.sha1(Path(module_file).read_bytes()).hexdigest()[:16]
+    except OSError:
+        return "unreadable"
 
 
 def path_for(name: str, key: tuple) -> Path | None:
@@ -62,4 +72,4 @@ def kept(name: str, key: tuple, compute: Callable[[], dict[str, np.ndarray]]
     return arrays
 
 
-__all__ = ["FOLDER", "kept", "path_for"]
+__all__ = ["FOLDER", "kept", "path_for", "source_digest"]
