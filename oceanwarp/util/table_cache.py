@@ -6,17 +6,19 @@ alone takes 2-2.5 s) and the OCIO display LUT of a built-in config (`render.colo
 `kept(name, key, compute)` returns ``compute()`` -- a dict of numpy arrays -- read from
 ``<kernel cache>/oceanwarp-tables/<name>-<hash of key>.npz`` when that file is there,
 else computed and written there atomically (a temporary file, then a rename) for the
-next process. The key must hold everything the arrays depend on: library versions and
-`source_digest` of the module that computes them (so that editing that code never
-reads an old table). A missing, unreadable or truncated file, or a cache that cannot be written,
-only means computing the arrays again; ``OCEANWARP_KERNEL_CACHE`` moves this folder with
-the kernels, and deleting it is always safe.
+next process (the temporary named after the process and thread, so concurrent writers
+never share one). The key must hold everything the arrays depend on: library versions
+and `source_digest` of the module that computes them (so that editing that code never
+reads an old table). A missing, unreadable or truncated file, or a cache that cannot be
+written, only means computing the arrays again; ``OCEANWARP_KERNEL_CACHE`` moves this
+folder with the kernels, and deleting it is always safe.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import threading
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -61,7 +63,7 @@ def kept(name: str, key: tuple, compute: Callable[[], dict[str, np.ndarray]]
     if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+            tmp = path.with_name(f"{path.stem}.{os.getpid()}.{threading.get_ident()}.tmp.npz")
             try:
                 np.savez(tmp, **arrays)
                 os.replace(tmp, path)
