@@ -1,6 +1,6 @@
 """The CUDA path: frame time on a GPU, and agreement of CUDA and CPU images.
 
-    python bench/bench_gpu.py [--device cuda:0] [--json PATH]
+    python bench/bench_gpu.py [--device cuda:0] [--quick] [--no-reference] [--json PATH]
 
 Times, on the device, a 1920x1080 frame of configs/default.yaml including the ocean
 at N = 512 (3 cascades, foam history) with full shading at 1 and 4 samples per pixel
@@ -53,7 +53,7 @@ def _reference(config, FrameRenderer, base, device, sync) -> float:
     return s
 
 
-def run(quick: bool = False, device: str = "cuda:0") -> dict:
+def run(quick: bool = False, device: str = "cuda:0", reference: bool = True) -> dict:
     from oceanwarp import config
     from oceanwarp.pipeline.render import FrameRenderer
     from oceanwarp.util import warp_runtime
@@ -93,7 +93,7 @@ def run(quick: bool = False, device: str = "cuda:0") -> dict:
             kind = "" if spp == 1 else (" adaptive" if adaptive else " uniform")
             print(f"{device} {w}x{h} {spp} spp{kind}, ocean N=512, {label}: median {med:.2f} ms "
                   f"(min {min(ts):.2f}, max {max(ts):.2f}) = {1000 / med:.0f} frames/s")
-    if not quick:
+    if reference and not quick:
         out["reference_1080p_256spp_s"] = _reference(config, FrameRenderer, base, device, sync)
     from skimage.metrics import structural_similarity
 
@@ -115,8 +115,10 @@ def main() -> int:
     ap.add_argument("--device", default="cuda:0")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--no-reference", action="store_true",
+                    help="skip the reference integrator's 256-path frame (about a minute)")
     a = ap.parse_args()
-    res = run(a.quick, a.device)
+    res = run(a.quick, a.device, reference=not a.no_reference)
     if a.json:
         a.json.write_text(json.dumps(res, indent=2))
     return 0

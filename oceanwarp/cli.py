@@ -24,9 +24,9 @@ from oceanwarp.commands.common import (
     CommandError,
     Console,
     Parser,
-    Terminated,
     check_device,
 )
+from oceanwarp.util.interrupts import Terminated
 
 # The exit codes are part of the command line's contract; scripts read them from here.
 __all__ = ["EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_MISSING", "EXIT_OK", "EXIT_TERMINATED",
@@ -44,42 +44,6 @@ examples:
 exit codes: 0 success, 1 a check or regression failed, 2 bad usage or bad config,
 3 missing input (e.g. a golden), 130 interrupted (SIGINT), 143 terminated (SIGTERM)
 """
-
-
-def _on_sigterm(signum, frame):
-    raise Terminated()
-
-
-REDELIVER_DELAY_S = 0.01
-"""Delay [s] before a swallowed interrupt is sent again (`redeliver_swallowed_interrupts`):
-long after the hook that schedules it has returned."""
-
-
-def redeliver_swallowed_interrupts():
-    """Install a `sys.unraisablehook` that sends again a Ctrl-C (or SIGTERM) whose
-    KeyboardInterrupt landed in a finalizer: Python prints such an exception as "Exception
-    ignored in ... __del__" and runs on, so a Ctrl-C that arrived while a Warp array was
-    being freed was lost and the command finished with exit 0 (seen once in CI on a
-    regress run). The signal is raised again a moment later from a helper thread (raised
-    at once, its handler would run inside this hook and be swallowed in turn); Python runs
-    the handler in the main thread, outside any finalizer. Returns the hook it replaced."""
-    import signal
-    import threading
-
-    previous = sys.unraisablehook
-
-    def hook(unraisable):
-        if isinstance(unraisable.exc_value, KeyboardInterrupt):
-            terminated = isinstance(unraisable.exc_value, Terminated)
-            again = threading.Timer(REDELIVER_DELAY_S, signal.raise_signal,
-                                    (signal.SIGTERM if terminated else signal.SIGINT,))
-            again.daemon = True
-            again.start()
-            return
-        previous(unraisable)
-
-    sys.unraisablehook = hook
-    return previous
 
 
 # name -> module in oceanwarp.commands (with setup(parser) and run(args, console)), help.
@@ -147,19 +111,16 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     console = Console(args.verbosity)
-    import signal
-    import threading
-
     from oceanwarp.config import ConfigError
+    from oceanwarp.util import interrupts
 
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
-        redeliver_swallowed_interrupts()
-
+    restore_signals = interrupts.install()
     try:
         if hasattr(args, "device"):
             check_device(args.device)
-        return int(args.run(args, console) or 0)
+        code = int(args.run(args, console) or 0)
+        interrupts.check()  # a signal that something swallowed still ends the command
+        return code
     except ConfigError as e:
         for issue in e.issues:
             print(str(issue), file=sys.stderr)
@@ -192,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE if isinstance(e, ResourceError) else EXIT_FAILED
     finally:
         sys.stdout.flush()
+        restore_signals()
 
 
 def entry() -> None:

@@ -43,6 +43,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+from oceanwarp.util import interrupts
+
 DEFAULT_CONNECT_TIMEOUT = 10.0
 """Seconds to reach an existing Dask scheduler and check that it is one [s]."""
 
@@ -207,6 +209,7 @@ def _run(task: Callable, items: Iterable, plan: Plan) -> Iterator:
             yield from _run_staged(task, items, STAGED_DEPTH)
         else:
             for it in items:
+                interrupts.check()  # one that something swallowed stops the run here
                 yield task(it)
     elif plan.backend == "threads":
         yield from _run_threads(task, items, plan)
@@ -258,6 +261,7 @@ def _run_staged(task: Staged, items: list, depth: int = 1) -> Iterator:
     pending = 0  # produced, not yet yielded
     try:
         for it in items:
+            interrupts.check()
             produced = task.produce(it)
             while True:  # hand it over, yielding what the writer finished meanwhile
                 try:

@@ -261,13 +261,13 @@ def test_long_run_memory_and_kernel_cache_stay_flat(tmp_path, frames):
 def test_a_ctrl_c_that_lands_in_a_finalizer_is_not_lost():
     """A KeyboardInterrupt raised inside ``__del__`` is only printed by Python ("Exception
     ignored"); the CLI's hook sends the signal again so the main thread still stops."""
-    from oceanwarp import cli
+    from oceanwarp.util import interrupts
 
     class Freed:
         def __del__(self):
             raise KeyboardInterrupt
 
-    previous = cli.redeliver_swallowed_interrupts()
+    previous = interrupts.redeliver_swallowed_interrupts()
     try:
         with pytest.raises(KeyboardInterrupt):
             Freed()  # freed at once: its interrupt is swallowed, then sent again
@@ -277,15 +277,96 @@ def test_a_ctrl_c_that_lands_in_a_finalizer_is_not_lost():
         sys.unraisablehook = previous
 
 
+def _swallowed_sigint():
+    """A Ctrl-C whose KeyboardInterrupt a library catches and goes on (as some cleanup
+    code does): the handler has run, the exception is gone."""
+    try:
+        signal.raise_signal(signal.SIGINT)
+        time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+
+
+def test_a_swallowed_ctrl_c_is_noted_and_raised_at_the_next_check():
+    from oceanwarp.util import interrupts
+
+    restore = interrupts.install()
+    try:
+        interrupts.check()  # nothing noted yet
+        _swallowed_sigint()
+        assert interrupts.received() == signal.SIGINT
+        with pytest.raises(KeyboardInterrupt) as e:
+            interrupts.check()
+        assert not isinstance(e.value, interrupts.Terminated)
+    finally:
+        restore()
+    # what was there before is back, and nothing stays noted
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert interrupts.received() is None
+    interrupts.check()
+
+
+def test_an_ignored_sigint_stays_ignored():
+    # A process started with SIGINT ignored (nohup ... &) keeps ignoring it.
+    from oceanwarp.util import interrupts
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        restore = interrupts.install()
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        restore()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def test_a_scheduler_run_stops_after_the_item_that_swallowed_a_ctrl_c():
+    from oceanwarp import scheduler
+    from oceanwarp.util import interrupts
+
+    ran = []
+
+    def task(item):
+        ran.append(item)
+        if item == 1:
+            _swallowed_sigint()
+        return item
+
+    restore = interrupts.install()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            list(scheduler.run(task, range(5), scheduler.Plan()))
+    finally:
+        restore()
+    assert ran == [0, 1]
+
+
+def test_a_command_that_swallowed_a_ctrl_c_exits_130(monkeypatch, capsys):
+    # The whole command ran to its end, but the user pressed Ctrl-C: exit 130, one line.
+    from oceanwarp import cli
+    from oceanwarp.commands import validate
+
+    def run(args, console):
+        _swallowed_sigint()
+        return 0
+
+    monkeypatch.setattr(validate, "run", run)
+    assert cli.main(["validate", str(ROOT / "configs" / "default.yaml")]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_sigint_during_regress_stops_cleanly_and_spares_goldens(tmp_path):
     """Ctrl-C once the first frame is written: exit 130, whole files, goldens untouched.
 
-    Known intermittent fault, cause not found yet: in about one clean-clone CI run in
-    four (two seen, none in 14 runs by hand, idle or loaded) the interrupt was lost and the
-    whole suite ran on to exit 0 with nothing printed -- not the finalizer case that
-    `cli.redeliver_swallowed_interrupts` handles. So one more attempt is made after a run
-    that ignored the interrupt, and how long that run went on is reported; the goldens
-    must be untouched after every attempt."""
+    Intermittent fault, cause not found: in about one clean-clone CI run in four (two
+    seen, none in 14 runs by hand, idle or loaded) the interrupt was lost and the whole
+    suite ran on to exit 0 with nothing printed -- not the finalizer case that
+    `interrupts.redeliver_swallowed_interrupts` handles. Since then a signal is noted
+    when its handler runs and checked between frames and cases and before exit 0
+    (`oceanwarp.util.interrupts`), so a swallowed KeyboardInterrupt can no longer do
+    that; a run that still ignores it means the handler never ran. One more attempt is
+    made after such a run, and how long it went on is reported; the goldens must be
+    untouched after every attempt."""
     import hashlib
 
     def digest(folder: Path) -> str:

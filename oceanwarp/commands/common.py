@@ -13,10 +13,6 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MISSING, EXIT_INTERRUPTED = 0, 1, 2, 3, 1
 EXIT_TERMINATED = 143  # 128 + SIGTERM
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so cleanup runs as for Ctrl-C."""
-
-
 class CommandError(Exception):
     """A clean, one-line failure with an exit code."""
 

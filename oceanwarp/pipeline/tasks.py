@@ -52,6 +52,9 @@ class FrameTask:
         return cfg, worker_cache(self.slot, self.cache_key(cfg), lambda: self.build(cfg))
 
     def __call__(self, frame: int):
+        from oceanwarp.util import interrupts
+
+        interrupts.check()  # a Ctrl-C that something swallowed stops before this frame
         cfg, state = self.state()
         return self.compute(state, cfg, frame)
 
