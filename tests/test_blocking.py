@@ -108,3 +108,40 @@ def test_visible_weights_are_the_projected_height():
     assert w[51:].sum() == 0.0
     assert w.sum() == pytest.approx(49 * 0.1 * 0.05)
     assert w[10] == pytest.approx(0.1 * 0.05)
+
+
+def _view(look_at_x: float):
+    """(renderer, its first frame, its camera) of the default config looking toward
+    (look_at_x, 2.5, -100) from the default camera."""
+    from oceanwarp import config
+    from oceanwarp.ocean.source import Ocean
+    from oceanwarp.render import camera
+    from oceanwarp.render.renderer import Renderer
+
+    cfg = config.load("configs/default.yaml", ["render.width=32", "render.height=18",
+                                               "ocean.resolution=32",
+                                               f"camera.look_at=[{look_at_x},2.5,-100.0]"])
+    r = Renderer(cfg)
+    return r, Ocean(cfg).frame(0.0), camera.camera_params(cfg.camera, r.width, r.height, 0.0)
+
+
+def test_the_table_blends_the_whole_degrees_and_forgets_the_last_view():
+    # The factor moves smoothly as a camera pans (the two whole-degree tables around the
+    # view azimuth, blended), and a frame depends only on its own view: a renderer that
+    # saw another view first gives the same table as a fresh one (a farm task or
+    # --resume starting mid-pan).
+    r, frame, cam = _view(0.4)
+    r._update_blocking(frame, cam)
+    table = r._blocking.numpy()
+    azimuth = math.degrees(math.atan2(cam.forward[2], cam.forward[0]))
+    lo, w = math.floor(azimuth), azimuth - math.floor(azimuth)
+    assert 0.1 < w < 0.9
+    rows = frame.unresolved_slope_covariance
+    a, b = r._blocking_at(rows, lo), r._blocking_at(rows, lo + 1)
+    assert np.abs(a - b).max() > 1e-4  # the degrees differ, so the blend is not trivial
+    np.testing.assert_allclose(table, (1.0 - w) * a + w * b, rtol=0, atol=1e-6)
+
+    other, frame2, cam2 = _view(5.3)
+    other._update_blocking(frame2, cam2)
+    other._update_blocking(frame2, cam)  # now the first view
+    np.testing.assert_array_equal(other._blocking.numpy(), table)

@@ -50,6 +50,8 @@ import functools
 import numpy as np
 import warp as wp
 
+from oceanwarp.util import table_cache
+
 # Warp's own CPU flags (OCEANWARP_CPU_FLAGS through warp_runtime.init): -march=native
 # measured no faster for these tables (0.166 vs 0.152 CPU s per environment).
 wp.set_module_options({"enable_backward": False})
@@ -636,17 +638,30 @@ class Atmosphere:
         self.visibility_km = float(visibility_km)
         self.ozone_du = float(ozone_du)
         self.params = self._params(visibility_km, ozone_du, ground_albedo, sun_angular_radius)
-        self.transmittance = wp.empty(TRANSMITTANCE_SIZE[::-1], dtype=spectrum,
-                                      device=self.device)
-        wp.launch(transmittance_table, dim=self.transmittance.shape,
-                  inputs=[self.params, TRANSMITTANCE_STEPS, self.transmittance],
+        # The tables depend only on the constituents (and this code and build): kept
+        # between processes (`table_cache`), 0.3 s of a CPU start-up otherwise.
+        key = (table_cache.struct_key(self.params), TRANSMITTANCE_SIZE, TRANSMITTANCE_STEPS,
+               MULTIPLE_SCATTERING_SIZE, MULTIPLE_SCATTERING_STEPS,
+               table_cache.package_digest(), table_cache.device_key(self.device))
+        tables = table_cache.kept("atmosphere", key, self._compute_tables)
+        self.transmittance, self.multiple_scattering, self.transfer = (
+            wp.array(tables[k], dtype=spectrum, device=self.device)
+            for k in ("transmittance", "multiple_scattering", "transfer"))
+
+    def _compute_tables(self) -> dict[str, np.ndarray]:
+        """The transmittance, multiple-scattering and transfer tables, on this device."""
+        transmittance = wp.empty(TRANSMITTANCE_SIZE[::-1], dtype=spectrum, device=self.device)
+        wp.launch(transmittance_table, dim=transmittance.shape,
+                  inputs=[self.params, TRANSMITTANCE_STEPS, transmittance],
                   device=self.device)
         m = MULTIPLE_SCATTERING_SIZE
-        self.multiple_scattering = wp.empty((m, m), dtype=spectrum, device=self.device)
-        self.transfer = wp.empty((m, m), dtype=spectrum, device=self.device)
+        multiple = wp.empty((m, m), dtype=spectrum, device=self.device)
+        transfer = wp.empty((m, m), dtype=spectrum, device=self.device)
         wp.launch(multiple_scattering_table, dim=(m, m),
-                  inputs=[self.params, self.transmittance, 8, MULTIPLE_SCATTERING_STEPS,
-                          self.multiple_scattering, self.transfer], device=self.device)
+                  inputs=[self.params, transmittance, 8, MULTIPLE_SCATTERING_STEPS,
+                          multiple, transfer], device=self.device)
+        return {"transmittance": transmittance.numpy(), "multiple_scattering": multiple.numpy(),
+                "transfer": transfer.numpy()}
 
     @staticmethod
     def _params(visibility_km, ozone_du, ground_albedo, sun_angular_radius):

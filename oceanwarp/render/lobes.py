@@ -412,26 +412,38 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
     disk; `environment.Environment.table`) for water of relative IOR ``eta``. On the
     CPU the levels are split over ``threads`` launches run concurrently (the tables do
     not depend on it)."""
-    from oceanwarp.util import parallel
+    from oceanwarp.util import parallel, table_cache
 
     device = wp.get_device(device)
     lt = LobeTables()
     lt.alpha_max = float(alpha_max)
     lt.radiance = sky_table
-    lt.albedo = build_albedo_table(eta, device, levels=levels, mu_count=mu_count,
-                                   alpha_max=alpha_max, samples=albedo_samples)
-    lt.sky = wp.empty((levels, elevations, azimuths), dtype=wp.vec3, device=device)
-    parts = 1 if device.is_cuda else max(1, min(int(threads), levels))
-    bounds = np.linspace(0, levels, parts + 1).round().astype(int)
 
-    def part(lo: int, hi: int) -> None:
-        if hi > lo:
-            wp.launch(rough_sky_table, dim=(hi - lo, elevations, azimuths),
-                      inputs=[sky_table, float(eta), float(alpha_max), int(samples), lo,
-                              lt.sky], device=device)
+    def compute() -> dict[str, np.ndarray]:
+        albedo = build_albedo_table(eta, device, levels=levels, mu_count=mu_count,
+                                    alpha_max=alpha_max, samples=albedo_samples)
+        sky = wp.empty((levels, elevations, azimuths), dtype=wp.vec3, device=device)
+        parts = 1 if device.is_cuda else max(1, min(int(threads), levels))
+        bounds = np.linspace(0, levels, parts + 1).round().astype(int)
 
-    parallel.run_all([lambda lo=int(a), hi=int(b): part(lo, hi)
-                      for a, b in zip(bounds[:-1], bounds[1:], strict=True)], "lobes")
+        def part(lo: int, hi: int) -> None:
+            if hi > lo:
+                wp.launch(rough_sky_table, dim=(hi - lo, elevations, azimuths),
+                          inputs=[sky_table, float(eta), float(alpha_max), int(samples), lo,
+                                  sky], device=device)
+
+        parallel.run_all([lambda lo=int(a), hi=int(b): part(lo, hi)
+                          for a, b in zip(bounds[:-1], bounds[1:], strict=True)], "lobes")
+        return {"albedo": albedo.numpy(), "sky": sky.numpy()}
+
+    # Kept between processes (`table_cache`; 0.45 s of a CPU start-up otherwise): keyed
+    # by the sky table's own values, so any sky or sun that changes it computes anew.
+    key = (table_cache.array_digest(sky_table), float(eta), elevations, azimuths, levels,
+           mu_count, float(alpha_max), int(samples), int(albedo_samples),
+           table_cache.package_digest(), table_cache.device_key(device))
+    tables = table_cache.kept("lobes", key, compute)
+    lt.albedo = wp.array(tables["albedo"], dtype=float, device=device)
+    lt.sky = wp.array(tables["sky"], dtype=wp.vec3, device=device)
     return lt
 
 

@@ -162,7 +162,7 @@ from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, t
 )
 from oceanwarp.render.optics import particle_azimuth_structure
 from oceanwarp.schema import Config
-from oceanwarp.util import parallel, warp_runtime
+from oceanwarp.util import parallel, table_cache, warp_runtime
 
 CPU_FLAGS = warp_runtime.cpu_flags("-march=native -ffp-contract=fast")
 """CPU compiler flags of the shading kernels: host CPU features with LLVM's default
@@ -187,6 +187,10 @@ MASKING_A_MAX = wp.constant(2.5)
 none of it (`_sea_blocking`): Lambda(2.5) = 2e-5 [1]."""
 MU_MAX2 = wp.constant(0.998)
 """Largest squared sine of a masked ray's elevation, r.y^2 (`_sea_blocking`) [1]."""
+BLOCKING_AZIMUTH_DECIMALS = 3
+"""The view azimuth is taken to this many decimals of a degree for the blend of the
+far sea's blocking tables (`Renderer._update_blocking`): a camera that moves less than
+that between frames keeps its table."""
 GRAZING_MIN = wp.constant(0.02)
 """Floor on |d.y| in the footprint's elongation on the sea [1]."""
 HORIZON_DIP_MIN = wp.constant(1.0e-7)
@@ -1335,9 +1339,11 @@ class Renderer:
         self._height_sigma = _height_sigma(cfg.ocean)
         self._blocking = wp.zeros(0, dtype=wp.vec3, device=self.device)
         self._blocking_key = None
+        self._blocking_tables: dict = {}  # whole degree of azimuth -> table (`_blocking_at`)
         # The sky through the rough surface, pre-integrated once per sky (`lobes`).
         self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
                                              self.device, threads=self.threads)
+        self._lobe_digest = table_cache.array_digest(self.sky_table)  # the tables' input
         self._loaded: set = set()
         # Adaptive sampling (`adaptive`): every pixel's centre first, then the full
         # pattern for the lane groups near an edge of that image.
@@ -1622,34 +1628,61 @@ class Renderer:
         return cam, mp, sh
 
     def _update_blocking(self, frame: OceanFrame, cam) -> None:
-        """The far sea's reflected-sky factor (`blocking`), once per spectrum and view
-        azimuth (to 1 degree), measured on the config's ocean at t = 0 (the surface's
-        statistics are stationary, and a frame must not depend on the renderer's history)."""
+        """The far sea's reflected-sky factor (`blocking`) for the view azimuth: the
+        tables measured along the two whole degrees around it, blended linearly, so the
+        factor moves smoothly as a camera pans and a frame depends only on its own view,
+        never on the renderer's history (a farm task, a worker process or --resume may
+        start anywhere in a shot). Each whole-degree table is measured on the config's
+        ocean at t = 0 (the surface's statistics are stationary) and kept between
+        processes (`table_cache`; 0.4 s of a CPU start-up otherwise)."""
         rows = frame.unresolved_slope_covariance
-        f = np.array([cam.forward[0], 0.0, cam.forward[2]], dtype=np.float64)
-        if not rows or np.hypot(f[0], f[2]) < 1e-6:
+        if not rows or math.hypot(cam.forward[0], cam.forward[2]) < 1e-6:
             return
-        key = (tuple(frame.unresolved_slope_variance), round(math.degrees(
-            math.atan2(f[2], f[0]))))
+        azimuth = math.degrees(math.atan2(cam.forward[2], cam.forward[0]))
+        variance = tuple(frame.unresolved_slope_variance)
+        key = (variance, round(azimuth, BLOCKING_AZIMUTH_DECIMALS))
         if key == self._blocking_key:
             return
+        if self._blocking_tables.get("variance") != variance:
+            self._blocking_tables = {"variance": variance}
+        lo = math.floor(azimuth)
+        w = azimuth - lo
+        table = sum((weight * self._blocking_at(rows, degree)
+                     for degree, weight in ((lo, 1.0 - w), (lo + 1, w)) if weight > 0.0),
+                    np.zeros((blocking.BLOCK_ENTRIES, 3)))
+        self._blocking = wp.array(table.astype(np.float32), dtype=wp.vec3, device=self.device)
+        self._blocking_key = key
+
+    def _blocking_at(self, rows, degree: int) -> np.ndarray:
+        """The blocking table along the whole view azimuth ``degree`` [deg] (see
+        `_update_blocking`), kept in this renderer and between processes."""
+        if degree in self._blocking_tables:
+            return self._blocking_tables[degree]
+        a = math.radians(degree)
+        f = np.array([math.cos(a), 0.0, math.sin(a)])
         extra = 0.5 * float(self.cfg.water.roughness) ** 2
         add = np.array([extra, extra, 0.0])
         fine = np.asarray(rows[-1][1:], np.float64) + add
         total = np.asarray(rows[0][1:], np.float64) + add
-        # Measured on the config's own ocean at t = 0, not on the frame at hand: the
-        # table must not depend on which frame a renderer (a farm task, a worker
-        # process, --resume) happens to render first; the statistics are stationary.
-        from oceanwarp.ocean.source import Ocean
+        ior = float(self.cfg.water.ior)
 
-        canonical = Ocean(self.cfg, device=str(self.device), threads=self.threads).frame(
-            0.0, history=False)
-        table = blocking.build_blocking_table(canonical, self.lobes,
-                                              float(self.cfg.water.ior), f, fine, total,
-                                              device=self.device)
-        del canonical
-        self._blocking = wp.array(table, dtype=wp.vec3, device=self.device)
-        self._blocking_key = key
+        def compute() -> dict[str, np.ndarray]:
+            # Measured on the config's own ocean at t = 0, not on the frame at hand: the
+            # table must not depend on which frame a renderer happens to render first.
+            from oceanwarp.ocean.source import Ocean
+
+            canonical = Ocean(self.cfg, device=str(self.device), threads=self.threads
+                              ).frame(0.0, history=False)
+            return {"table": blocking.build_blocking_table(canonical, self.lobes, ior, f, fine,
+                                                           total, device=self.device)}
+
+        # What the canonical ocean is made of (`make_ocean` reads the seed and `ocean`).
+        stored = (repr(self.cfg.ocean.model_dump(mode="json")), int(self.cfg.seed),
+                  (degree + 180) % 360 - 180, fine, total, ior, self._lobe_digest,
+                  table_cache.package_digest(), table_cache.device_key(self.device))
+        table = table_cache.kept("blocking", stored, compute)["table"].astype(np.float64)
+        self._blocking_tables[degree] = table
+        return table
 
     def _band(self, cam, mp, sh, fields, row0: int, rows: int, row_step: int,
               sp=None) -> None:

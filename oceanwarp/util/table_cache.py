@@ -16,6 +16,7 @@ folder with the kernels, and deleting it is always safe.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import threading
@@ -38,6 +39,69 @@ def source_digest(module_file: str) -> str:
         return "unreadable"
 
 
+@functools.cache
+def package_digest() -> str:
+    """A digest of every source file of the oceanwarp package, for the keys of tables
+    computed by kernels and code spread over several modules (the renderer's: any edit
+    of the package computes them again)."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha1()
+    try:
+        for p in sorted(root.rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes())
+    except OSError:
+        return "unreadable"
+    return h.hexdigest()[:16]
+
+
+def device_key(device) -> tuple:
+    """What a table computed by Warp kernels on ``device`` depends on besides its inputs:
+    Warp's version and the device (CPU compiler flags, or the GPU's name and
+    architecture), since other builds may differ in the last bits."""
+    from oceanwarp.util import warp_runtime
+
+    wp = warp_runtime.init()
+    device = wp.get_device(device)
+    if device.is_cuda:
+        where = ("cuda", device.name, int(device.arch))
+    else:
+        where = ("cpu", warp_runtime.cpu_flags_override(), wp.config.cpu_compiler_flags
+                 if hasattr(wp.config, "cpu_compiler_flags") else None)
+    return (wp.config.version, *where)
+
+
+def array_digest(*arrays) -> str:
+    """A digest of arrays' shapes, types and bytes (numpy or Warp), for keys whose input
+    is itself a computed table."""
+    h = hashlib.sha1()
+    for a in arrays:
+        a = np.ascontiguousarray(a.numpy() if hasattr(a, "numpy") else a)
+        h.update(repr((a.shape, a.dtype.str)).encode() + a.tobytes())
+    return h.hexdigest()[:16]
+
+
+def struct_key(value) -> tuple:
+    """The field values of a Warp struct instance as a key (vectors as float tuples)."""
+    out = []
+    for name in type(value).vars if hasattr(type(value), "vars") else value._cls.vars:
+        v = getattr(value, name)
+        out.append((name, tuple(float(x) for x in np.ravel(np.asarray(v)))))
+    return tuple(out)
+
+
+def _plain(value):
+    """``value`` with numpy scalars and arrays as Python numbers and tuples: their repr
+    follows numpy's print options, which a library may change (colour-science sets the
+    legacy ones), and a key must name one file whatever was imported before."""
+    if isinstance(value, np.ndarray | np.generic):
+        value = value.tolist()
+    if isinstance(value, list | tuple):
+        return tuple(_plain(v) for v in value)
+    if isinstance(value, dict):
+        return tuple((_plain(k), _plain(v)) for k, v in value.items())
+    return value
+
+
 def path_for(name: str, key: tuple) -> Path | None:
     """The file of table ``name`` for ``key``; None where Warp has no cache folder."""
     from oceanwarp.util import warp_runtime
@@ -45,7 +109,7 @@ def path_for(name: str, key: tuple) -> Path | None:
     folder = warp_runtime.init().config.kernel_cache_dir
     if not folder:
         return None
-    digest = hashlib.sha1(repr(key).encode()).hexdigest()[:16]
+    digest = hashlib.sha1(repr(_plain(key)).encode()).hexdigest()[:16]
     return Path(folder) / FOLDER / f"{name}-{digest}.npz"
 
 
@@ -74,4 +138,5 @@ def kept(name: str, key: tuple, compute: Callable[[], dict[str, np.ndarray]]
     return arrays
 
 
-__all__ = ["FOLDER", "kept", "path_for", "source_digest"]
+__all__ = ["FOLDER", "array_digest", "device_key", "kept", "package_digest", "path_for",
+           "source_digest", "struct_key"]
