@@ -133,7 +133,10 @@ def test_the_table_blends_the_whole_degrees_and_forgets_the_last_view():
     r, frame, cam = _view(0.4)
     r._update_blocking(frame, cam)
     table = r._blocking.numpy()
-    azimuth = math.degrees(math.atan2(cam.forward[2], cam.forward[0]))
+    from oceanwarp.render.renderer import BLOCKING_AZIMUTH_DECIMALS
+
+    azimuth = round(math.degrees(math.atan2(cam.forward[2], cam.forward[0])),
+                    BLOCKING_AZIMUTH_DECIMALS)
     lo, w = math.floor(azimuth), azimuth - math.floor(azimuth)
     assert 0.1 < w < 0.9
     rows = frame.unresolved_slope_covariance

@@ -1638,15 +1638,18 @@ class Renderer:
         rows = frame.unresolved_slope_covariance
         if not rows or math.hypot(cam.forward[0], cam.forward[2]) < 1e-6:
             return
-        azimuth = math.degrees(math.atan2(cam.forward[2], cam.forward[0]))
+        # Rounded first, so that a view along a whole degree (up to the last bits of its
+        # direction) reads that degree's table alone.
+        azimuth = round(math.degrees(math.atan2(cam.forward[2], cam.forward[0])),
+                        BLOCKING_AZIMUTH_DECIMALS)
         variance = tuple(frame.unresolved_slope_variance)
-        key = (variance, round(azimuth, BLOCKING_AZIMUTH_DECIMALS))
+        key = (variance, azimuth)
         if key == self._blocking_key:
             return
         if self._blocking_tables.get("variance") != variance:
             self._blocking_tables = {"variance": variance}
         lo = math.floor(azimuth)
-        w = azimuth - lo
+        w = round(azimuth - lo, BLOCKING_AZIMUTH_DECIMALS)
         table = sum((weight * self._blocking_at(rows, degree)
                      for degree, weight in ((lo, 1.0 - w), (lo + 1, w)) if weight > 0.0),
                     np.zeros((blocking.BLOCK_ENTRIES, 3)))
