@@ -39,9 +39,27 @@ def tiny_config(tmp_path: Path, frames: int = 3, w: int = 48, h: int = 27, **kw)
     return p
 
 
+def _sigint_as_at_a_terminal():
+    # A POSIX shell starts a background command (`.ci/run > log &`) with SIGINT ignored,
+    # and children inherit that; oceanwarp, like any program, keeps an ignored SIGINT
+    # (`interrupts.install`). The Ctrl-C tests stand for a user at a terminal, where
+    # SIGINT is at its default: the child starts that way whatever launched pytest.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def sigint_handled():
+    """SIGINT at Python's default handler for an in-process test (pytest started in the
+    background has it ignored; see `_sigint_as_at_a_terminal`)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def oceanwarp(*args, **kw):
     env = dict(os.environ)
     env.setdefault("OCEANWARP_KERNEL_CACHE", str(ROOT / ".cache" / "warp"))
+    kw.setdefault("preexec_fn", _sigint_as_at_a_terminal)
     return subprocess.Popen([sys.executable, "-m", "oceanwarp", *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
@@ -258,7 +276,7 @@ def test_long_run_memory_and_kernel_cache_stay_flat(tmp_path, frames):
     assert _kernel_cache_files() == cache0
 
 
-def test_a_ctrl_c_that_lands_in_a_finalizer_is_not_lost():
+def test_a_ctrl_c_that_lands_in_a_finalizer_is_not_lost(sigint_handled):
     """A KeyboardInterrupt raised inside ``__del__`` is only printed by Python ("Exception
     ignored"); the CLI's hook sends the signal again so the main thread still stops."""
     from oceanwarp.util import interrupts
@@ -287,7 +305,7 @@ def _swallowed_sigint():
         pass
 
 
-def test_a_swallowed_ctrl_c_is_noted_and_raised_at_the_next_check():
+def test_a_swallowed_ctrl_c_is_noted_and_raised_at_the_next_check(sigint_handled):
     from oceanwarp.util import interrupts
 
     restore = interrupts.install()
@@ -319,7 +337,7 @@ def test_an_ignored_sigint_stays_ignored():
         signal.signal(signal.SIGINT, previous)
 
 
-def test_a_scheduler_run_stops_after_the_item_that_swallowed_a_ctrl_c():
+def test_a_scheduler_run_stops_after_the_item_that_swallowed_a_ctrl_c(sigint_handled):
     from oceanwarp import scheduler
     from oceanwarp.util import interrupts
 
@@ -340,7 +358,7 @@ def test_a_scheduler_run_stops_after_the_item_that_swallowed_a_ctrl_c():
     assert ran == [0, 1]
 
 
-def test_a_command_that_swallowed_a_ctrl_c_exits_130(monkeypatch, capsys):
+def test_a_command_that_swallowed_a_ctrl_c_exits_130(monkeypatch, capsys, sigint_handled):
     # The whole command ran to its end, but the user pressed Ctrl-C: exit 130, one line.
     from oceanwarp import cli
     from oceanwarp.commands import validate
@@ -358,15 +376,11 @@ def test_a_command_that_swallowed_a_ctrl_c_exits_130(monkeypatch, capsys):
 def test_sigint_during_regress_stops_cleanly_and_spares_goldens(tmp_path):
     """Ctrl-C once the first frame is written: exit 130, whole files, goldens untouched.
 
-    Intermittent fault, cause not found: in about one clean-clone CI run in four (two
-    seen, none in 14 runs by hand, idle or loaded) the interrupt was lost and the whole
-    suite ran on to exit 0 with nothing printed -- not the finalizer case that
-    `interrupts.redeliver_swallowed_interrupts` handles. Since then a signal is noted
-    when its handler runs and checked between frames and cases and before exit 0
-    (`oceanwarp.util.interrupts`), so a swallowed KeyboardInterrupt can no longer do
-    that; a run that still ignores it means the handler never ran. One more attempt is
-    made after such a run, and how long it went on is reported; the goldens must be
-    untouched after every attempt."""
+    This test once failed in about one clean-clone CI run in four, the interrupt lost and
+    the suite run on to exit 0: those were the runs started in the background from a
+    shell (SIGINT ignored, inherited by pytest and its children; reproduced 3 of 3 that
+    way, never otherwise). The child now starts with SIGINT at its default
+    (`_sigint_as_at_a_terminal`)."""
     import hashlib
 
     def digest(folder: Path) -> str:
@@ -377,23 +391,16 @@ def test_sigint_during_regress_stops_cleanly_and_spares_goldens(tmp_path):
         return h.hexdigest()
 
     before = digest(ROOT / "golden")
-    lost = []
-    for attempt in range(2):
-        out = tmp_path / f"regress{attempt}"
-        proc = oceanwarp("regress", "--out", str(out), "-q")
-        t = time.time()
-        while not list(out.rglob("*.new.png")) and time.time() - t < 120:
-            assert proc.poll() is None, proc.stderr.read()
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGINT)
-        sent = time.time()
-        _, err = proc.communicate(timeout=120)
-        assert digest(ROOT / "golden") == before
-        if proc.returncode == 0 and attempt == 0:
-            lost.append(f"exit 0 {time.time() - sent:.1f} s after SIGINT")
-            continue
-        break
-    assert proc.returncode == 130, (lost, err)
+    out = tmp_path / "regress"
+    proc = oceanwarp("regress", "--out", str(out), "-q")
+    t = time.time()
+    while not list(out.rglob("*.new.png")) and time.time() - t < 120:
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert digest(ROOT / "golden") == before
+    assert proc.returncode == 130, err
     assert "Traceback" not in err
     assert not temp_files(out)
     for p in out.rglob("*.png"):
