@@ -3,8 +3,7 @@
 Python turns SIGINT into a KeyboardInterrupt raised wherever the main thread happens to
 be. Where that is a finalizer or a C callback, Python only prints it ("Exception
 ignored") and runs on; a library's cleanup may swallow it too. A command would then
-finish its whole job and exit 0 as if nothing had happened (a regress run was seen to do
-so in CI).
+finish its whole job and exit 0 as if nothing had happened.
 
 The handlers that `install` puts in place first *note* the signal, then raise as Python
 does (KeyboardInterrupt, or `Terminated` for SIGTERM). Loops over units of work (frames,
@@ -45,8 +44,8 @@ def _on_signal(signum, frame):
 
 def install():
     """Put the note-then-raise handlers in place for SIGTERM, and for SIGINT unless it is
-    ignored (a process started with SIGINT ignored, as under ``nohup ... &``, keeps
-    ignoring it), with `redeliver_swallowed_interrupts`' hook, and forget any signal
+    ignored (a process started with SIGINT ignored keeps ignoring it, as POSIX programs
+    do: a shell starts background commands, ``... &``, that way), with `redeliver_swallowed_interrupts`' hook, and forget any signal
     noted before. Returns the function that puts back what was there (the command line
     calls it when a command ends, so a program or test that calls `oceanwarp.cli.main`
     keeps its own handlers). Only the main thread can install handlers; elsewhere this
