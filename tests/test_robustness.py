@@ -40,7 +40,7 @@ def tiny_config(tmp_path: Path, frames: int = 3, w: int = 48, h: int = 27, **kw)
 
 
 def _sigint_as_at_a_terminal():
-    # A POSIX shell starts a background command (`.ci/run > log &`) with SIGINT ignored,
+    # A shell script starts a background command (`.ci/run > log &`) with SIGINT ignored,
     # and children inherit that; oceanwarp, like any program, keeps an ignored SIGINT
     # (`interrupts.install`). The Ctrl-C tests stand for a user at a terminal, where
     # SIGINT is at its default: the child starts that way whatever launched pytest.
