@@ -66,6 +66,22 @@ def test_info_lists_versions_devices_and_cache(capsys):
     assert "kernel cache: " in out
 
 
+def test_info_counts_the_kept_tables(tmp_path, monkeypatch, capsys):
+    import numpy as np
+    import warp as wp
+
+    from oceanwarp.util import table_cache, warp_runtime
+
+    warp_runtime.init()
+    monkeypatch.setattr(wp.config, "kernel_cache_dir", str(tmp_path))
+    assert cli.main(["info"]) == 0
+    assert f"kept tables: {tmp_path / table_cache.FOLDER} (0 file(s)" in capsys.readouterr().out
+    for name in ("a", "b"):
+        table_cache.kept(name, (1,), lambda: {"x": np.zeros(250_000)})
+    assert cli.main(["info"]) == 0
+    assert "(2 file(s), 4.0 MB; safe to delete)" in capsys.readouterr().out
+
+
 def test_frame_ranges():
     assert list(FrameRange.parse("3")) == [3]
     assert list(FrameRange.parse("2:5")) == [2, 3, 4, 5]

@@ -1,5 +1,5 @@
 """`oceanwarp info`: versions of oceanwarp and its dependencies, Warp devices, the CPU
-compiler flags in force, kernel cache."""
+compiler flags in force, kernel cache and the tables kept beside it."""
 
 from __future__ import annotations
 
@@ -52,7 +52,24 @@ def run(args, console: common.Console) -> int:
     for line in cpu_flags_lines(wp):
         print(line)
     print(f"kernel cache: {wp.config.kernel_cache_dir}")
+    print(kept_tables_line(wp))
     return common.EXIT_OK
+
+
+def kept_tables_line(wp) -> str:
+    """Where the tables kept between processes are (`util.table_cache`), how many and
+    how large: deleting that folder is always safe."""
+    from pathlib import Path
+
+    from oceanwarp.util import table_cache
+
+    if not wp.config.kernel_cache_dir:
+        return "kept tables: none (no kernel cache)"
+    folder = Path(wp.config.kernel_cache_dir) / table_cache.FOLDER
+    files = sorted(folder.glob("*.npz")) if folder.is_dir() else []
+    size = sum(f.stat().st_size for f in files) / 1e6
+    return (f"kept tables: {folder} ({len(files)} file(s), {size:.1f} MB; "
+            "safe to delete)")
 
 
 def cpu_flags_lines(wp) -> list[str]:

@@ -45,11 +45,12 @@ def _on_signal(signum, frame):
 def install():
     """Put the note-then-raise handlers in place for SIGTERM, and for SIGINT unless it is
     ignored (a process started with SIGINT ignored keeps ignoring it, as POSIX programs
-    do: a shell script starts its background commands, ``... &``, that way), with `redeliver_swallowed_interrupts`' hook, and forget any signal
-    noted before. Returns the function that puts back what was there (the command line
-    calls it when a command ends, so a program or test that calls `oceanwarp.cli.main`
-    keeps its own handlers). Only the main thread can install handlers; elsewhere this
-    does nothing."""
+    do: a shell script starts its background commands, ``... &``, that way), with
+    `redeliver_swallowed_interrupts`' hook, and forget any signal noted before.
+
+    Returns the function that puts back what was there (the command line calls it when
+    a command ends, so a program or test that calls `oceanwarp.cli.main` keeps its own
+    handlers). Only the main thread can install handlers; elsewhere this does nothing."""
     if threading.current_thread() is not threading.main_thread():
         return lambda: None
     forget()
