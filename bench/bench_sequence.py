@@ -12,7 +12,9 @@ fills the kernel cache outside the timing):
 - 1 process x N threads, writer thread: frames in turn in this process, each frame's
   rows on every core, frame i written while frame i + 1 renders (`--workers 1`);
 - N processes x 1 thread: frames in parallel in spawned worker processes
-  (`--workers N --threads 1`), each process with its own start-up.
+  (`--workers N --threads 1`), each process with its own start-up;
+- and the start-up alone: one frame with the tables kept between processes
+  (`util.table_cache`) against one with none kept.
 
 Besides wall time it reports the CPU seconds of the process and its children (user +
 system) per frame, less sensitive to other load than wall time, and the load average
@@ -86,7 +88,31 @@ def run(quick: bool = False, rounds: int | None = None) -> dict:
     d = res["variants"]["default"]["fps"]
     print(f"  target {TARGET_FPS} frames/s: {'met' if d >= TARGET_FPS else 'not met'} "
           f"by the default ({d:.2f})" + ("" if frames == 48 else " (quick: not the measure)"))
+    res["startup"] = startup(size, 2 if quick else 3)
     return res
+
+
+def startup(size, rounds: int) -> dict:
+    """One frame in a fresh process with the tables kept between processes
+    (`util.table_cache`) against the same with none kept (the tables folder deleted
+    before each such run, which then writes them all again), round robin."""
+    import shutil
+
+    from oceanwarp.util import table_cache, warp_runtime
+
+    folder = Path(warp_runtime.init().config.kernel_cache_dir) / table_cache.FOLDER
+    times = {"kept": [], "none kept": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        _render(1, size, Path(tmp) / "warm", [])
+        for r in range(rounds):
+            for label in times:
+                if label == "none kept":
+                    shutil.rmtree(folder, ignore_errors=True)
+                times[label].append(_render(1, size, Path(tmp) / f"s{r}", [])["seconds"])
+    kept, cold = min(times["kept"]), min(times["none kept"])
+    print(f"  start-up, 1 frame {size[0]}x{size[1]} in a fresh process: {kept:.2f} s with the "
+          f"tables kept, {cold:.2f} s with none kept (ratio {kept / cold:.2f}, best of {rounds})")
+    return {"kept_s": kept, "none_kept_s": cold, "ratio": kept / cold, "all": times}
 
 
 def main(argv=None) -> int:
