@@ -1340,6 +1340,7 @@ class Renderer:
         self._blocking = wp.zeros(0, dtype=wp.vec3, device=self.device)
         self._blocking_key = None
         self._blocking_tables: dict = {}  # whole degree of azimuth -> table (`_blocking_at`)
+        self._blocking_variance = None  # the spectrum those tables belong to
         # The sky through the rough surface, pre-integrated once per sky (`lobes`).
         self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
                                              self.device, threads=self.threads)
@@ -1646,8 +1647,8 @@ class Renderer:
         key = (variance, azimuth)
         if key == self._blocking_key:
             return
-        if self._blocking_tables.get("variance") != variance:
-            self._blocking_tables = {"variance": variance}
+        if variance != self._blocking_variance:  # another spectrum: none of them holds
+            self._blocking_tables, self._blocking_variance = {}, variance
         lo = math.floor(azimuth)
         w = round(azimuth - lo, BLOCKING_AZIMUTH_DECIMALS)
         table = sum((weight * self._blocking_at(rows, degree)
