@@ -407,11 +407,12 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
                       levels: int = LOBE_LEVELS,
                       mu_count: int = ALBEDO_MU, alpha_max: float = ALPHA_MAX,
                       samples: int = BUILD_SAMPLES, albedo_samples: int = ALBEDO_SAMPLES,
-                      threads: int = 1) -> LobeTables:
+                      threads: int = 1, sky_digest: str | None = None) -> LobeTables:
     """The `LobeTables` of the hemi-octahedral sky radiance table ``sky_table`` (no sun
     disk; `environment.Environment.table`) for water of relative IOR ``eta``. On the
     CPU the levels are split over ``threads`` launches run concurrently (the tables do
-    not depend on it)."""
+    not depend on it). ``sky_digest``: `table_cache.array_digest` of ``sky_table``, where
+    the caller has it already."""
     from oceanwarp.util import parallel, table_cache
 
     device = wp.get_device(device)
@@ -438,8 +439,8 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
 
     # Kept between processes (`table_cache`; 0.45 s of a CPU start-up otherwise): keyed
     # by the sky table's own values, so any sky or sun that changes it computes anew.
-    key = (table_cache.array_digest(sky_table), float(eta), elevations, azimuths, levels,
-           mu_count, float(alpha_max), int(samples), int(albedo_samples),
+    key = (sky_digest or table_cache.array_digest(sky_table), float(eta), elevations,
+           azimuths, levels, mu_count, float(alpha_max), int(samples), int(albedo_samples),
            table_cache.package_digest(), table_cache.device_key(device))
     tables = table_cache.kept("lobes", key, compute)
     lt.albedo = wp.array(tables["albedo"], dtype=float, device=device)

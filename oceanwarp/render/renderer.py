@@ -1342,9 +1342,10 @@ class Renderer:
         self._blocking_tables: dict = {}  # whole degree of azimuth -> table (`_blocking_at`)
         self._blocking_variance = None  # the spectrum those tables belong to
         # The sky through the rough surface, pre-integrated once per sky (`lobes`).
-        self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
-                                             self.device, threads=self.threads)
         self._lobe_digest = table_cache.array_digest(self.sky_table)  # the tables' input
+        self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
+                                             self.device, threads=self.threads,
+                                             sky_digest=self._lobe_digest)
         self._loaded: set = set()
         # Adaptive sampling (`adaptive`): every pixel's centre first, then the full
         # pattern for the lane groups near an edge of that image.

@@ -83,7 +83,7 @@ def array_digest(*arrays) -> str:
 def struct_key(value) -> tuple:
     """The field values of a Warp struct instance as a key (vectors as float tuples)."""
     out = []
-    for name in type(value).vars if hasattr(type(value), "vars") else value._cls.vars:
+    for name in value._cls.vars:
         v = getattr(value, name)
         out.append((name, tuple(float(x) for x in np.ravel(np.asarray(v)))))
     return tuple(out)
