@@ -138,7 +138,32 @@ it (the whole spectrum's lobe about the up normal, viewed from r mirrored up) wa
 for the rays the resolved waves block: nothing measurable (the near sea's blocked rays
 point away from the sun); for the far sea's blocked share, taken from the blocking
 table: into-sun halo 0.89 -> 0.92, but the storm's halo 1.13 -> 1.17 and the into-sun
-horizon 1.05 -> 1.09. Not kept while the storm's skirt is too bright."""
+horizon 1.05 -> 1.09. Not kept while the storm's skirt is too bright.
+Split by light and by path (session 12, 64 paths; "sun" is sun on less sun off in both
+paths, "direct" the reference cut after its first surface event, the sky and sun that
+event reflects included):
+- Into the sun the halo's sun reads 0.89 of the reference and 0.95 of its direct part (the
+  core 0.93 / 1.00). The reference's sun after two or more surface events is 6 % of the
+  halo's sun and 7 % of the core's; an instrumented reference put 4.9 + 2.2 % of the
+  core's on rays leaving the first facet at 0-6 deg and below the horizon: the next waves'
+  glitter seen in reflection. The water body adds none of it (absorption 100 /m leaves
+  the halo at 0.888). Adding the whole spectrum's glitter, seen from the reflected ray,
+  for the resolved waves' blocked share and for mirror rays below the horizon changed no
+  cell by 0.005: at 96 x 54 the blocked rays are the lobe's, which that term misses.
+- The storm's halo excess is the sun: 1.23 of the reference, 1.28 of its direct part, 43 %
+  of the halo's light (its sky part 1.06). By distance the direct part reads 1.00 at
+  30-60 m, 1.35 at 60-150 m, 1.19 at 150-400 m and 2.1 beyond; the waves' shadowing of the
+  sun is 3 % of it. It falls with the pixel footprint: rendered at 2 / 4 / 8 times the
+  resolution and averaged down, the halo's sun reads 1.19 / 1.15 / 1.11 of the direct
+  part (into the sun 0.96 / 0.98 / 0.98). So it is the filtered normal + lobe at large
+  footprints on the choppy storm (choppiness 1.6), not the shading of resolved facets.
+  The foreground reads 1.20-1.25 at every resolution (99 % sky): there the reference's
+  first reflection keeps 0.67 of the fast path's.
+- At a distance the glitter's masking decides: with the lobe's Lambda(v) set to 0 the
+  halo reads 1.94 (storm) and 1.24 (into the sun). Beyond 250 m the masking the
+  reference implies is below Smith's in the storm (0.14-0.37 against 0.27-0.47) and
+  above it into the sun (0.31-0.71 against 0.29-0.55), so no single change to the lobe's
+  masking moves both toward 1."""
 BORDERLINE: dict[tuple[str, str], str] = {}
 """Regions measured at the 10 % edge. Measured at 16 paths a pixel the into-sun horizon
 (0.91), the across and away foregrounds (0.90, 0.91) and the storm's mid sea (0.92) were
