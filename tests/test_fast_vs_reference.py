@@ -51,12 +51,11 @@ docstring: single pixels 10-50x the region's median), which decided the cells at
 edge; 64 costs about a minute more on two cores."""
 KNOWN = {
     # (case, region): fast / reference measured at 64 spp (CPU), and why it is not met.
-    ("into_sun", "glint_halo"): "0.89 (0.87 at 16 spp, before the slope-space lobe; 0.89 "
-                                "with the lobe carried by the Jacobian): the filtered "
-                                "normal + unresolved lobe (GLINT_GAP)",
-    ("storm_low_sun", "glint_halo"): "1.13 (1.12 before the resolved waves' masking, 1.10 "
-                                     "before the lobe was carried by the Jacobian): the "
-                                     "glint's aureole skirt, as the storm's foreground",
+    ("storm_low_sun", "glint_halo"): "1.15 (1.13 before the masked rays brought back the "
+                                     "next waves' glitter, 1.12 before the resolved waves' "
+                                     "masking, 1.10 before the lobe was carried by the "
+                                     "Jacobian): its direct sun at large footprints, 1.28 "
+                                     "of the reference's (GLINT_GAP)",
     ("storm_low_sun", "foreground"): "1.24 (25 pixels; unchanged by the resolved waves' "
                                      "masking, 1.30 before the lobe was carried by the "
                                      "Jacobian): the 2.5-3 sigma skirt of the glint, 99 % "
@@ -163,7 +162,14 @@ event reflects included):
   halo reads 1.94 (storm) and 1.24 (into the sun). Beyond 250 m the masking the
   reference implies is below Smith's in the storm (0.14-0.37 against 0.27-0.47) and
   above it into the sun (0.31-0.71 against 0.29-0.55), so no single change to the lobe's
-  masking moves both toward 1."""
+  masking moves both toward 1.
+Built from that: the lobe tables now integrate, over the rays the lobe's masking takes
+and those it reflects below the horizon, the whole sea's sun glitter seen from the ray
+(`lobes.SeaGlitter`; the sky those rays see stays with the blocking table, and adding it
+as well made every sea region 5-12 % too bright). Into the sun the halo read 0.89 -> 0.92
+and the core 0.93 -> 0.97 (about half of the reference's 6-7 %); the storm's core 1.03 ->
+1.07 and halo 1.13 -> 1.15, calm's halo 1.03 -> 1.05; the across and away views, where
+no masked ray meets the glitter, moved by less than 0.005."""
 BORDERLINE: dict[tuple[str, str], str] = {}
 """Regions measured at the 10 % edge. Measured at 16 paths a pixel the into-sun horizon
 (0.91), the across and away foregrounds (0.90, 0.91) and the storm's mid sea (0.92) were

@@ -162,6 +162,97 @@ def test_reflected_sky_table_matches_monte_carlo(env, tables, alpha, elevation, 
     np.testing.assert_allclose(got, ref, rtol=0.03 if alpha <= 0.3 else 0.04)
 
 
+SEA_VAR = 0.02
+"""Per-axis slope variance of the sea whose glitter the masked rays meet (a 10 m/s sea)."""
+SUN_SIGMA2 = 1.0e-6
+
+
+@pytest.fixture(scope="module")
+def sea_tables(env):
+    sg = lobes.sea_glitter(env.params.sun_dir, env.sun_irradiance, (SEA_VAR, SEA_VAR, 0.0),
+                           SUN_SIGMA2)
+    return lobes.build_lobe_tables(env.table, ETA, sea=sg)
+
+
+def glitter_ref(v, l, var):
+    """Cox and Munk's glitter per unit irradiance of a flat-mean sea of isotropic slope
+    variance ``var`` per axis, with its height-correlated Smith masking: p F G2 /
+    (4 v.y h.y^4), h the facet that mirrors l into v."""
+    h = v + l
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    zx, zz = -h[..., 0] / h[..., 1], -h[..., 2] / h[..., 1]
+    p = np.exp(-0.5 * (zx**2 + zz**2) / var) / (2.0 * np.pi * var)
+    a = math.sqrt(2.0 * var)
+    g2 = 1.0 / (1.0 + lambda_ref(v[..., 1], a) + lambda_ref(l[1], a))
+    return p * fresnel_ref(np.sum(v * h, axis=-1)) * g2 / (4.0 * v[..., 1] * h[..., 1] ** 4)
+
+
+def mc_masked_sea_glitter(env, r, alpha, n=400_000, seed=7):
+    """Brute-force Monte Carlo of the light the lobe's masked rays bring back: int E
+    glitter(-l made upward) D (G1(v) - G2(v, l)) F / (4 mu) dl over the lobe of Beckmann
+    roughness ``alpha`` about the up normal, v mirrored from r (rays reflected below the
+    horizon count as masked)."""
+    rng = np.random.default_rng(seed)
+    v = np.array([-r[0], r[1], -r[2]])
+    v /= np.linalg.norm(v)
+    mu = v[1]
+    z = rng.normal(scale=alpha / math.sqrt(2.0), size=(n, 2))
+    h = np.stack([-z[:, 0], np.ones(n), -z[:, 1]], axis=-1)
+    cos_h = 1.0 / np.linalg.norm(h, axis=-1)
+    h *= cos_h[:, None]
+    vh = h @ v
+    l = 2.0 * vh[:, None] * h - v
+    g1 = 1.0 / (1.0 + lambda_ref(mu, alpha))
+    up = l[:, 1] > 0.0
+    g2 = np.where(up, 1.0 / (1.0 + lambda_ref(mu, alpha)
+                             + lambda_ref(np.where(up, l[:, 1], 0.5), alpha)), 0.0)
+    w = np.where(vh > 0.0, fresnel_ref(vh) * (g1 - g2) * vh / (mu * cos_h), 0.0)
+    vl = np.stack([-l[:, 0], np.maximum(np.abs(l[:, 1]), 1e-3), -l[:, 2]], axis=-1)
+    vl /= np.linalg.norm(vl, axis=-1, keepdims=True)
+    sun = np.asarray(env.params.sun_dir, dtype=np.float64)
+    glint = glitter_ref(vl, sun, SEA_VAR + SUN_SIGMA2)
+    e_sun = np.asarray(env.sun_irradiance, dtype=np.float64)
+    return e_sun * float(np.mean(w * glint))
+
+
+LEVEL_ALPHAS = [lobes.ALPHA_MAX * (k / (lobes.LOBE_LEVELS - 1)) ** 2 for k in (5, 7, 8)]
+"""Roughness of three of the tables' levels (0.111, 0.218, 0.284): there the masked rays'
+term is the build's quadrature, with no interpolation between levels."""
+
+
+@pytest.mark.parametrize("alpha,rtol", [(a, 0.08) for a in LEVEL_ALPHAS] + [(0.16, 0.25)])
+@pytest.mark.parametrize("elevation,azimuth", [(1.5, -90.0), (6.0, -90.0), (20.0, -90.0),
+                                               (35.0, -90.0), (6.0, -45.0), (6.0, 90.0)])
+def test_masked_rays_bring_back_the_seas_glitter(env, tables, sea_tables, alpha, rtol,
+                                                elevation, azimuth):
+    # The lobe table with the sea's glitter less the table of the sky alone is the light
+    # of the masked rays, against 400k Monte Carlo samples of it (their own error below
+    # 1 %): within 8 % on the tables' levels (its 32 x 8 slope nodes, the texel
+    # interpolation), 25 % between levels (alpha 0.16: levels at 0.111 and 0.218; the term
+    # grows faster than linearly with the roughness), or within 1 % of the reflected sky
+    # (where the term is small: across and away from the sun, steep views).
+    el, az = math.radians(elevation), math.radians(azimuth)
+    r = np.array([math.cos(el) * math.cos(az), math.sin(el), math.cos(el) * math.sin(az)])
+    v = np.array([-r[0], r[1], -r[2]])
+    cov = np.array([alpha**2 / 2, alpha**2 / 2, 0.0])
+    with_sea, _ = lobes.reflected_sky_np(sea_tables, UP, v, cov, ETA)
+    sky_alone, _ = lobes.reflected_sky_np(tables, UP, v, cov, ETA)
+    ref = mc_masked_sea_glitter(env, r, alpha)
+    np.testing.assert_allclose(with_sea - sky_alone, ref, rtol=rtol,
+                               atol=0.01 * float(np.max(sky_alone)))
+
+
+def test_a_flat_sea_brings_back_no_glitter(env, tables):
+    # Below lobes.SEA_VARIANCE_MIN the sea's glitter is nearly the sun's mirror image,
+    # which the build's slope nodes cannot resolve: the term is off and the tables are
+    # the sky's alone, bit for bit.
+    sg = lobes.sea_glitter(env.params.sun_dir, env.sun_irradiance, (2e-5, 2e-5, 0.0),
+                           SUN_SIGMA2)
+    assert sg.on == 0
+    flat = lobes.build_lobe_tables(env.table, ETA, sea=sg)
+    np.testing.assert_array_equal(flat.sky.numpy(), tables.sky.numpy())
+
+
 # --------------------------------------------------------------------------------------
 # The sun's glitter against Cox and Munk
 # --------------------------------------------------------------------------------------

@@ -44,10 +44,25 @@ The sun (`glitter`): the anisotropic Beckmann lobe with the sun disk's per-axis 
 variance r_sun^2 / 16 added, times n.l and the sun's irradiance: the glitter radiance
 E F p(zx, zz) G2 / (4 cos(theta_v) cos^4(beta)) of Cox and Munk.
 
+The next waves' glitter seen in reflection (`SeaGlitter`): of the facets the eye sees,
+D G1(v), a share G1(v) - G2(v, l) of the reflected rays is masked, so in the sea they meet
+the next wave. The sky those rays see there is carried by the far sea's blocking table
+(`blocking`) and otherwise counted as entering the water (1 - A above); the sun's glitter
+of that wave was missing: with the sun ahead it is the brightest thing a low ray meets
+(measured by the reference integrator, rays after two or more surface events carry 6-7 %
+of the into-sun glint's sun, most of it from rays leaving the first facet at 0-6 deg).
+The lobe-mean table therefore also integrates, over the masked share and over the rays
+reflected below the horizon, E_sun times the whole sea's glitter (`glitter` of the up
+normal with the spectrum's slope covariance) seen from the ray's direction with its
+elevation made positive (`sea_glitter_toward`): the wave it meets faces it about as a
+sea seen from that elevation does. The table is then per sky, sun and spectrum.
+
 Quadrature of the build: the slope plane of the isotropic Gaussian, stratified midpoints
 in (1 - exp(-r^2 / 2 sigma^2), azimuth) (`BUILD_SAMPLES` per axis; `ALBEDO_SAMPLES` for
-the albedo). tests/test_lobe.py holds both tables to brute-force Monte Carlo and to
-scipy quadrature of the same BRDF.
+the albedo); the masked rays' own nodes along and across the plane of incidence
+(`sea_nodes`), which reach the lobe's tail, where a steep view's masked rays are.
+tests/test_lobe.py holds the tables to brute-force Monte Carlo and to scipy quadrature
+of the same BRDF.
 """
 
 from __future__ import annotations
@@ -81,6 +96,22 @@ RATIO_ALPHA = wp.constant(0.3)
 """Levels of Beckmann roughness below this hold the lobe mean over the sky's own radiance
 (narrow lobes follow the sky's steep aureole), rougher ones the lobe mean itself (smooth
 where the sky is not: its horizon) [1]."""
+SEA_NODES_IN = 64
+"""Slope nodes along the plane of incidence of the masked rays' quadrature (`sea_nodes`)."""
+SEA_NODES_ACROSS = 8
+"""... and across it."""
+SEA_TAIL = 2.0
+"""Width of the Gaussian whose quantile midpoints are the nodes along the plane, in the
+lobe's sigma: with `SEA_NODES_IN` they reach 4.8 sigma, where steep views' masked rays
+are, and are 0.08 sigma apart at the centre, where grazing views' are (32 nodes, 0.16
+apart, read a grazing view's term 13-18 % high; tests/test_lobe.py)."""
+MASKED_A_MAX = wp.constant(3.0)
+"""Smith's a = cot(theta) / alpha of a reflected ray beyond which `_masked_weight` counts it
+unmasked (Lambda(a = 3) = 4e-6) without evaluating Lambda."""
+SEA_VARIANCE_MIN = 1.0e-4
+"""Whole-sea slope variance [1] below which `sea_glitter` is off: such a sea's glitter is
+nearly the sun's mirror image, which the build's slope samples cannot resolve, and it
+has no waves to mask the reflected rays."""
 RADIANCE_MIN = wp.constant(1.0e-12)
 """Sky radiance below which the lobe-mean table holds 1 (a black sky stays black)."""
 MU_MIN = wp.constant(1.0e-3)
@@ -100,6 +131,23 @@ class LobeTables:
     """[level, j] directional albedo at mu_j = (j / (ALBEDO_MU - 1))^2."""
     alpha_max: float
     """Beckmann roughness of the last level [1]."""
+
+
+@wp.struct
+class SeaGlitter:
+    """The sun's glitter of the whole sea, which rays masked by the lobe meet (module
+    docstring; `sea_glitter`)."""
+
+    on: int
+    sun_dir: wp.vec3
+    """Unit vector toward the sun."""
+    sun_irradiance: wp.vec3
+    """The sun's normal irradiance at sea level [E0]."""
+    slope_cov: wp.vec3
+    """Slope covariance (var_xx, var_zz, cov_xz) of the whole sea, the water's own
+    roughness included [1]."""
+    sun_sigma2: float
+    """Per-axis slope variance the sun disk adds (`sun_slope_variance`) [1]."""
 
 
 # ----------------------------------------------------------------------------- device
@@ -271,6 +319,34 @@ def _lobe_weight(v: wp.vec3, mu: float, h: wp.vec3, cos_h: float, alpha: float, 
     return f * g2 * vh / (mu * cos_h), l
 
 
+@wp.func
+def _masked_weight(v: wp.vec3, mu: float, h: wp.vec3, cos_h: float, alpha: float, eta: float):
+    """`_lobe_weight` of the reflected rays that the lobe's masking takes: F (G1(v) -
+    G2(v, l)) (v.h) / (mu cos_h), with G2 = 0 for l below the horizon."""
+    vh = wp.dot(v, h)
+    if vh <= 0.0:
+        return 0.0, v
+    l = 2.0 * vh * h - v
+    if l[1] > 0.0 and l[1] > MASKED_A_MAX * alpha * wp.sqrt(1.0 - l[1] * l[1]):
+        return 0.0, l  # Smith's a = cot(theta_l) / alpha beyond 3: Lambda(l) < 1e-5
+    lv = brdf.beckmann_lambda(mu, alpha)
+    masked = 1.0 / (1.0 + lv)  # G1(v) - G2(v, l), l below the horizon: all of it
+    if l[1] > 0.0:
+        ll = brdf.beckmann_lambda(l[1], alpha)
+        masked = ll / ((1.0 + lv) * (1.0 + lv + ll))  # without the cancellation
+    return brdf.fresnel_dielectric(vh, eta) * masked * vh / (mu * cos_h), l
+
+
+@wp.func
+def sea_glitter_toward(sg: SeaGlitter, l: wp.vec3, eta: float) -> wp.vec3:
+    """Radiance [E0/sr] of the sun's glitter of the whole sea toward a ray leaving along
+    ``l`` that meets it: the up-normal lobe of the sea's slope covariance seen from the
+    ray's origin, the direction -l with its elevation made positive (module docstring)."""
+    vl = wp.normalize(wp.vec3(-l[0], wp.max(wp.abs(l[1]), MU_MIN), -l[2]))
+    up = wp.vec3(0.0, 1.0, 0.0)
+    return sg.sun_irradiance * glitter(up, vl, sg.sun_dir, sg.slope_cov, sg.sun_sigma2, eta)
+
+
 @wp.kernel
 def rough_albedo_table(eta: float, alpha_max: float, samples: int,
                        albedo: wp.array2d(dtype=float)):
@@ -321,9 +397,12 @@ def inside_fresnel_table(ior: float, alpha_max: float, samples: int,
 
 
 @wp.kernel
-def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), eta: float, alpha_max: float,
-                    samples: int, level0: int, out: wp.array3d(dtype=wp.vec3)):
-    """Fill ``out[level0 + k, j, i]`` with the lobe-mean sky radiance (module docstring)."""
+def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), sg: SeaGlitter,
+                    nodes_in: wp.array(dtype=wp.vec2), nodes_across: wp.array(dtype=wp.vec2),
+                    eta: float, alpha_max: float, samples: int, level0: int,
+                    out: wp.array3d(dtype=wp.vec3)):
+    """Fill ``out[level0 + k, j, i]`` with the lobe-mean sky radiance, and the sea's
+    glitter that the masked rays see where ``sg.on`` (module docstring)."""
     k, j, i = wp.tid()
     level = level0 + k
     levels = out.shape[0]
@@ -345,6 +424,24 @@ def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), eta: float, alpha_max:
             if w > 0.0:
                 acc += sky_lookup(sky_table, l) * w
                 wsum += w
+    if sg.on != 0:
+        # The masked rays sit where the lobe's slopes tilt the reflection down to the
+        # horizon: a band across the plane of incidence, far out in the Gaussian's tail
+        # for steep views. Slopes along the plane and across it at the nodes of
+        # `sea_nodes` ((z, weight) pairs; the slope density is the sampling density).
+        hx = wp.normalize(wp.vec3(v[0], 0.0, v[2]) + wp.vec3(1.0e-12, 0.0, 0.0))
+        hz = wp.vec3(-hx[2], 0.0, hx[0])
+        sea = wp.vec3(0.0)
+        for a in range(nodes_in.shape[0]):
+            for b in range(nodes_across.shape[0]):
+                m = wp.vec3(0.0, 1.0, 0.0) - hx * (sigma * nodes_in[a][0]) - hz * (
+                    sigma * nodes_across[b][0])
+                cos_h = 1.0 / wp.length(m)
+                wm, lm = _masked_weight(v, mu, m * cos_h, cos_h, alpha, eta)
+                if wm > 0.0:
+                    sea += sea_glitter_toward(sg, lm, eta) * (
+                        wm * nodes_in[a][1] * nodes_across[b][1])
+        acc += sea * float(samples * samples)  # acc is a sum over samples^2 slopes
     own = sky_lookup(sky_table, r)
     mean = own
     if wsum > 0.0:
@@ -402,14 +499,52 @@ def build_albedo_table(eta: float, device="cpu", *, levels: int = LOBE_LEVELS,
     return albedo
 
 
+def sea_nodes(along: int = SEA_NODES_IN, across: int = SEA_NODES_ACROSS):
+    """Quadrature of a standard normal slope for the masked rays (`rough_sky_table`):
+    ``along`` quantile midpoints (k + 1/2) / n of the normal of deviation `SEA_TAIL`,
+    weighted by the density ratio phi(z) / phi(z / SEA_TAIL), and ``across`` quantile
+    midpoints of the standard normal, of equal weight; each an (n, 2) float32 array of
+    (z, weight), the weights summing to 1."""
+    from statistics import NormalDist
+
+    q = NormalDist()
+    z = SEA_TAIL * np.array([q.inv_cdf((k + 0.5) / along) for k in range(along)])
+    w = np.exp(-0.5 * z * z * (1.0 - 1.0 / SEA_TAIL**2))  # phi(z) / phi(z / SEA_TAIL)
+    zq = np.array([q.inv_cdf((k + 0.5) / across) for k in range(across)])
+    return (np.stack([z, w / w.sum()], axis=-1).astype(np.float32),
+            np.stack([zq, np.full(across, 1.0 / across)], axis=-1).astype(np.float32))
+
+
+def sea_glitter(sun_dir, sun_irradiance, slope_cov, sun_sigma2: float) -> SeaGlitter:
+    """The `SeaGlitter` of a sun (unit direction, normal irradiance [E0]) over a sea of
+    slope covariance (var_xx, var_zz, cov_xz) [1], the sun disk adding ``sun_sigma2``."""
+    sg = SeaGlitter()
+    sg.on = int(float(slope_cov[0]) + float(slope_cov[1]) >= SEA_VARIANCE_MIN)
+    sg.sun_dir = wp.vec3(*(float(x) for x in sun_dir))
+    sg.sun_irradiance = wp.vec3(*(float(x) for x in sun_irradiance))
+    sg.slope_cov = wp.vec3(*(float(x) for x in slope_cov))
+    sg.sun_sigma2 = float(sun_sigma2)
+    return sg
+
+
+def _sea_key(sg: SeaGlitter | None) -> tuple:
+    """Plain values of a `SeaGlitter` for the tables' key (None: off)."""
+    if sg is None or sg.on == 0:
+        return ()
+    return tuple(float(x) for x in (*sg.sun_dir, *sg.sun_irradiance, *sg.slope_cov,
+                                    sg.sun_sigma2))
+
+
 def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
                       elevations: int = LOBE_ELEVATIONS, azimuths: int = LOBE_AZIMUTHS,
                       levels: int = LOBE_LEVELS,
                       mu_count: int = ALBEDO_MU, alpha_max: float = ALPHA_MAX,
                       samples: int = BUILD_SAMPLES, albedo_samples: int = ALBEDO_SAMPLES,
-                      threads: int = 1, sky_digest: str | None = None) -> LobeTables:
+                      threads: int = 1, sky_digest: str | None = None,
+                      sea: SeaGlitter | None = None) -> LobeTables:
     """The `LobeTables` of the hemi-octahedral sky radiance table ``sky_table`` (no sun
-    disk; `environment.Environment.table`) for water of relative IOR ``eta``. On the
+    disk; `environment.Environment.table`) for water of relative IOR ``eta``, with the
+    sea's glitter that masked rays see where ``sea`` is given (`sea_glitter`). On the
     CPU the levels are split over ``threads`` launches run concurrently (the tables do
     not depend on it). ``sky_digest``: `table_cache.array_digest` of ``sky_table``, where
     the caller has it already."""
@@ -419,6 +554,8 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
     lt = LobeTables()
     lt.alpha_max = float(alpha_max)
     lt.radiance = sky_table
+    glints = sea if sea is not None else SeaGlitter()  # on = 0: the sky alone
+    nodes_in, nodes_across = (wp.array(x, dtype=wp.vec2, device=device) for x in sea_nodes())
 
     def compute() -> dict[str, np.ndarray]:
         albedo = build_albedo_table(eta, device, levels=levels, mu_count=mu_count,
@@ -430,8 +567,8 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
         def part(lo: int, hi: int) -> None:
             if hi > lo:
                 wp.launch(rough_sky_table, dim=(hi - lo, elevations, azimuths),
-                          inputs=[sky_table, float(eta), float(alpha_max), int(samples), lo,
-                                  sky], device=device)
+                          inputs=[sky_table, glints, nodes_in, nodes_across, float(eta),
+                                  float(alpha_max), int(samples), lo, sky], device=device)
 
         parallel.run_all([lambda lo=int(a), hi=int(b): part(lo, hi)
                           for a, b in zip(bounds[:-1], bounds[1:], strict=True)], "lobes")
@@ -439,9 +576,10 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
 
     # Kept between processes (`table_cache`; 0.45 s of a CPU start-up otherwise): keyed
     # by the sky table's own values, so any sky or sun that changes it computes anew.
-    key = (sky_digest or table_cache.array_digest(sky_table), float(eta), elevations,
-           azimuths, levels, mu_count, float(alpha_max), int(samples), int(albedo_samples),
-           table_cache.package_digest(), table_cache.device_key(device))
+    key = (sky_digest or table_cache.array_digest(sky_table), _sea_key(sea),
+           (SEA_NODES_IN, SEA_NODES_ACROSS, SEA_TAIL), float(eta),
+           elevations, azimuths, levels, mu_count, float(alpha_max), int(samples),
+           int(albedo_samples), table_cache.package_digest(), table_cache.device_key(device))
     tables = table_cache.kept("lobes", key, compute)
     lt.albedo = wp.array(tables["albedo"], dtype=float, device=device)
     lt.sky = wp.array(tables["sky"], dtype=wp.vec3, device=device)
@@ -506,7 +644,7 @@ def sun_slope_variance(angular_radius: float) -> float:
 
 
 __all__ = ["ALPHA_MAX", "LOBE_AZIMUTHS", "LOBE_ELEVATIONS", "LOBE_LEVELS", "LobeTables",
-           "albedo_lookup", "build_albedo_table",
-           "build_lobe_tables", "glitter", "glitter_np", "lobe_direction", "lookup_np",
-           "reflected_sky", "reflected_sky_np", "rough_albedo", "rough_sky",
+           "SeaGlitter", "albedo_lookup", "build_albedo_table", "build_lobe_tables", "glitter",
+           "glitter_np", "lobe_direction", "lookup_np", "reflected_sky", "reflected_sky_np",
+           "rough_albedo", "rough_sky", "sea_glitter", "sea_glitter_toward",
            "sun_slope_variance", "view_alpha"]

@@ -37,7 +37,11 @@ the sun, n the shading normal):
   block the mirror ray (`_sea_blocking`): those the shading normal holds by Smith's
   height-dependent masking C(h)^Lambda (a trough's rays meet the next crest), those the
   lobe stands for by a per-view table measured on the frame's displaced surface
-  (`blocking`); a blocked ray sees the rough sea at its elevation.
+  (`blocking`); a blocked ray sees the rough sea at its elevation. The rays the lobe's
+  own masking takes, and those it reflects below the horizon, meet the next waves: the
+  tables also hold the sun's glitter of the whole sea seen from them (`lobes.SeaGlitter`;
+  with the sun ahead, the brightest thing a low ray meets), so the tables are built per
+  sky, sun and spectrum, on the first frame.
 - Body: the optically deep water's upwelling light from its inherent optical properties
   (`optics.water_medium`: pure water, Pope and Fry 1997, and sea water, Morel 1974;
   chlorophyll ``water.chlorophyll`` with Bricaud et al. 1998 absorption, Morel and
@@ -1341,11 +1345,10 @@ class Renderer:
         self._blocking_key = None
         self._blocking_tables: dict = {}  # whole degree of azimuth -> table (`_blocking_at`)
         self._blocking_variance = None  # the spectrum those tables belong to
-        # The sky through the rough surface, pre-integrated once per sky (`lobes`).
+        # The sky through the rough surface, pre-integrated once per sky and spectrum
+        # (`lobes`; built by `_prepare` once the frame's slope covariance is known).
         self._lobe_digest = table_cache.array_digest(self.sky_table)  # the tables' input
-        self.lobes = lobes.build_lobe_tables(self.sky_table, float(cfg.water.ior),
-                                             self.device, threads=self.threads,
-                                             sky_digest=self._lobe_digest)
+        self.lobes: lobes.LobeTables | None = None
         self._loaded: set = set()
         # Adaptive sampling (`adaptive`): every pixel's centre first, then the full
         # pattern for the lane groups near an edge of that image.
@@ -1510,7 +1513,7 @@ class Renderer:
         sh.sun_dir = self.sky.sun_dir
         sh.sun_irradiance = self.sky.sun_color
         r_sun = math.radians(0.5 * cfg.sun.angular_diameter)
-        sh.sun_sigma2 = math.tan(r_sun) ** 2 / 16.0
+        sh.sun_sigma2 = lobes.sun_slope_variance(r_sun)
         sh.tan_sun_radius = math.tan(r_sun)
         sh.cos_sun_radius = math.cos(r_sun)
         sh.sky_irradiance = wp.vec3(*self.env.sky_irradiance.astype(np.float32))
@@ -1579,6 +1582,32 @@ class Renderer:
         sh.footprint_px = camera.sample_footprint(cfg.render)
         return sh
 
+    def _update_spectrum(self, frame: OceanFrame) -> None:
+        """The tables of the frame's spectrum, where it is not the last one's: the slope
+        variance and covariance left to the lobe per wavenumber, and the lobe tables."""
+        key = tuple(frame.unresolved_slope_variance)
+        if key == self._variance_key:
+            return
+        table, k0, dlk, count = _variance_table(key)
+        self._variance = (wp.array(table, dtype=float, device=self.device), k0, dlk, count)
+        self._variance_key = key
+        cov = _covariance_table(frame, count)
+        self._slope_cov = wp.array(cov, dtype=wp.vec3, device=self.device)
+        self.lobes = self._lobe_tables(cov[0])
+
+    def _lobe_tables(self, total) -> lobes.LobeTables:
+        """The `lobes` tables of this sky for a sea whose whole slope covariance is
+        ``total`` (var_xx, var_zz, cov_xz) [1] (the water's roughness added here): the
+        sky through the lobe, and the sea's glitter that its masked rays meet."""
+        extra = 0.5 * float(self.cfg.water.roughness) ** 2
+        r_sun = math.radians(0.5 * self.cfg.sun.angular_diameter)
+        sea = lobes.sea_glitter(self.sky.sun_dir, self.sky.sun_color,
+                                (float(total[0]) + extra, float(total[1]) + extra,
+                                 float(total[2])), lobes.sun_slope_variance(r_sun))
+        return lobes.build_lobe_tables(self.sky_table, float(self.cfg.water.ior), self.device,
+                                       threads=self.threads, sky_digest=self._lobe_digest,
+                                       sea=sea)
+
     def _prepare(self, frame: OceanFrame, t: float):
         if frame.fields.device != self.device:
             raise ValueError(f"frame lives on {frame.fields.device}, renderer on {self.device}")
@@ -1586,13 +1615,7 @@ class Renderer:
         if self._pyramid is None or (self._pyramid.cascades, self._pyramid.n) != (c, n):
             self._pyramid = FieldPyramid(c, n, self.device)
         self._pyramid.update(frame)
-        key = tuple(frame.unresolved_slope_variance)
-        if key != self._variance_key:
-            table, k0, dlk, count = _variance_table(key)
-            self._variance = (wp.array(table, dtype=float, device=self.device), k0, dlk, count)
-            self._variance_key = key
-            cov = _covariance_table(frame, count)
-            self._slope_cov = wp.array(cov, dtype=wp.vec3, device=self.device)
+        self._update_spectrum(frame)
         self.objects.update(frame)
 
         cam = camera.camera_params(self.cfg.camera, self.width, self.height, t)
@@ -1640,6 +1663,7 @@ class Renderer:
         rows = frame.unresolved_slope_covariance
         if not rows or math.hypot(cam.forward[0], cam.forward[2]) < 1e-6:
             return
+        self._update_spectrum(frame)  # the tables are measured through its lobe tables
         # Rounded first, so that a view along a whole degree (up to the last bits of its
         # direction) reads that degree's table alone.
         azimuth = round(math.degrees(math.atan2(cam.forward[2], cam.forward[0])),
