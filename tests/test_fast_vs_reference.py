@@ -169,7 +169,13 @@ and those it reflects below the horizon, the whole sea's sun glitter seen from t
 as well made every sea region 5-12 % too bright). Into the sun the halo read 0.89 -> 0.92
 and the core 0.93 -> 0.97 (about half of the reference's 6-7 %); the storm's core 1.03 ->
 1.07 and halo 1.13 -> 1.15, calm's halo 1.03 -> 1.05; the across and away views, where
-no masked ray meets the glitter, moved by less than 0.005."""
+no masked ray meets the glitter, moved by less than 0.005.
+Not the storm's slope distribution: the frame's own area-weighted world slopes along the
+view (kurtosis 3.9, the default's 3.1) give Smith's Lambda within 3 % of the Gaussian's of
+the same variance for rays at 2-10 deg (G1 0.465 / 0.458 at 2 deg), so a masking from the
+realized distribution would not move it; what blocks more in the reference is the choppy
+surface's heights, which Smith's uncorrelated masking leaves out
+(tests/test_height_masking.py measures the Gaussian case)."""
 BORDERLINE: dict[tuple[str, str], str] = {}
 """Regions measured at the 10 % edge. Measured at 16 paths a pixel the into-sun horizon
 (0.91), the across and away foregrounds (0.90, 0.91) and the storm's mid sea (0.92) were
