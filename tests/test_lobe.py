@@ -123,20 +123,26 @@ def test_albedo_at_grazing_is_below_the_mirrors_and_falls_with_roughness(tables)
     np.testing.assert_allclose(normal, fresnel_ref(1.0), rtol=0.01)
 
 
-def mc_reflected_sky(env, r, alpha, n=400_000, seed=5):
-    """Brute-force Monte Carlo of int L_sky D G2 F / (4 mu) dl for the mean normal up and
-    the view mirrored from r: random Gaussian slopes (their density is the sampling
-    density), the sky read through its own table (what the lobe tables integrate)."""
+def mc_lobe(r, alpha, n, seed):
+    """Random facets of the up-normal Beckmann lobe of roughness ``alpha`` (Gaussian
+    slopes: their density is the sampling density) seen from v, r mirrored about the up
+    normal: (v, mu = v.y, facet normals h, their cosines, v.h, reflected directions l)."""
     rng = np.random.default_rng(seed)
     v = np.array([-r[0], r[1], -r[2]])
     v /= np.linalg.norm(v)
-    mu = v[1]
     z = rng.normal(scale=alpha / math.sqrt(2.0), size=(n, 2))
     h = np.stack([-z[:, 0], np.ones(n), -z[:, 1]], axis=-1)
     cos_h = 1.0 / np.linalg.norm(h, axis=-1)
     h *= cos_h[:, None]
     vh = h @ v
-    l = 2.0 * vh[:, None] * h - v
+    return v, v[1], h, cos_h, vh, 2.0 * vh[:, None] * h - v
+
+
+def mc_reflected_sky(env, r, alpha, n=400_000, seed=5):
+    """Brute-force Monte Carlo of int L_sky D G2 F / (4 mu) dl for the mean normal up and
+    the view mirrored from r (`mc_lobe`), the sky read through its own table (what the
+    lobe tables integrate)."""
+    _v, mu, _h, cos_h, vh, l = mc_lobe(r, alpha, n, seed)
     ok = (vh > 0.0) & (l[:, 1] > 0.0)
     g2 = 1.0 / (1.0 + lambda_ref(mu, alpha) + lambda_ref(np.where(ok, l[:, 1], 0.5), alpha))
     w = np.where(ok, fresnel_ref(vh) * g2 * vh / (mu * cos_h), 0.0)
@@ -191,17 +197,8 @@ def mc_masked_sea_glitter(env, r, alpha, n=400_000, seed=7):
     """Brute-force Monte Carlo of the light the lobe's masked rays bring back: int E
     glitter(-l made upward) D (G1(v) - G2(v, l)) F / (4 mu) dl over the lobe of Beckmann
     roughness ``alpha`` about the up normal, v mirrored from r (rays reflected below the
-    horizon count as masked)."""
-    rng = np.random.default_rng(seed)
-    v = np.array([-r[0], r[1], -r[2]])
-    v /= np.linalg.norm(v)
-    mu = v[1]
-    z = rng.normal(scale=alpha / math.sqrt(2.0), size=(n, 2))
-    h = np.stack([-z[:, 0], np.ones(n), -z[:, 1]], axis=-1)
-    cos_h = 1.0 / np.linalg.norm(h, axis=-1)
-    h *= cos_h[:, None]
-    vh = h @ v
-    l = 2.0 * vh[:, None] * h - v
+    horizon count as masked; `mc_lobe`)."""
+    _v, mu, _h, cos_h, vh, l = mc_lobe(r, alpha, n, seed)
     g1 = 1.0 / (1.0 + lambda_ref(mu, alpha))
     up = l[:, 1] > 0.0
     g2 = np.where(up, 1.0 / (1.0 + lambda_ref(mu, alpha)
