@@ -320,16 +320,17 @@ def _lobe_weight(v: wp.vec3, mu: float, h: wp.vec3, cos_h: float, alpha: float, 
 
 
 @wp.func
-def _masked_weight(v: wp.vec3, mu: float, h: wp.vec3, cos_h: float, alpha: float, eta: float):
+def _masked_weight(v: wp.vec3, mu: float, lv: float, h: wp.vec3, cos_h: float, alpha: float,
+                   eta: float):
     """`_lobe_weight` of the reflected rays that the lobe's masking takes: F (G1(v) -
-    G2(v, l)) (v.h) / (mu cos_h), with G2 = 0 for l below the horizon."""
+    G2(v, l)) (v.h) / (mu cos_h), with G2 = 0 for l below the horizon; ``lv`` is
+    Lambda(v)."""
     vh = wp.dot(v, h)
     if vh <= 0.0:
         return 0.0, v
     l = 2.0 * vh * h - v
     if l[1] > 0.0 and l[1] > MASKED_A_MAX * alpha * wp.sqrt(1.0 - l[1] * l[1]):
         return 0.0, l  # Smith's a = cot(theta_l) / alpha beyond 3: Lambda(l) < 1e-5
-    lv = brdf.beckmann_lambda(mu, alpha)
     masked = 1.0 / (1.0 + lv)  # G1(v) - G2(v, l), l below the horizon: all of it
     if l[1] > 0.0:
         ll = brdf.beckmann_lambda(l[1], alpha)
@@ -399,7 +400,7 @@ def inside_fresnel_table(ior: float, alpha_max: float, samples: int,
 @wp.kernel
 def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), sg: SeaGlitter,
                     nodes_in: wp.array(dtype=wp.vec2), nodes_across: wp.array(dtype=wp.vec2),
-                    eta: float, alpha_max: float, samples: int, level0: int,
+                    nodes_reach: float, eta: float, alpha_max: float, samples: int, level0: int,
                     out: wp.array3d(dtype=wp.vec3)):
     """Fill ``out[level0 + k, j, i]`` with the lobe-mean sky radiance, and the sea's
     glitter that the masked rays see where ``sg.on`` (module docstring)."""
@@ -424,11 +425,16 @@ def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), sg: SeaGlitter,
             if w > 0.0:
                 acc += sky_lookup(sky_table, l) * w
                 wsum += w
-    if sg.on != 0:
+    # The steepest node tilts a reflection by at most twice its angle: where even that
+    # leaves every ray above Smith's reach (`MASKED_A_MAX`), nothing is masked.
+    tilt = 2.0 * wp.atan(sigma * nodes_reach)
+    low = wp.sin(wp.asin(wp.clamp(mu, -1.0, 1.0)) - tilt)
+    if sg.on != 0 and (low <= 0.0 or low <= MASKED_A_MAX * alpha * wp.sqrt(1.0 - low * low)):
         # The masked rays sit where the lobe's slopes tilt the reflection down to the
         # horizon: a band across the plane of incidence, far out in the Gaussian's tail
         # for steep views. Slopes along the plane and across it at the nodes of
         # `sea_nodes` ((z, weight) pairs; the slope density is the sampling density).
+        lv = brdf.beckmann_lambda(mu, alpha)
         hx = wp.normalize(wp.vec3(v[0], 0.0, v[2]) + wp.vec3(1.0e-12, 0.0, 0.0))
         hz = wp.vec3(-hx[2], 0.0, hx[0])
         sea = wp.vec3(0.0)
@@ -437,7 +443,7 @@ def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), sg: SeaGlitter,
                 m = wp.vec3(0.0, 1.0, 0.0) - hx * (sigma * nodes_in[a][0]) - hz * (
                     sigma * nodes_across[b][0])
                 cos_h = 1.0 / wp.length(m)
-                wm, lm = _masked_weight(v, mu, m * cos_h, cos_h, alpha, eta)
+                wm, lm = _masked_weight(v, mu, lv, m * cos_h, cos_h, alpha, eta)
                 if wm > 0.0:
                     sea += sea_glitter_toward(sg, lm, eta) * (
                         wm * nodes_in[a][1] * nodes_across[b][1])
@@ -555,7 +561,9 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
     lt.alpha_max = float(alpha_max)
     lt.radiance = sky_table
     glints = sea if sea is not None else SeaGlitter()  # on = 0: the sky alone
-    nodes_in, nodes_across = (wp.array(x, dtype=wp.vec2, device=device) for x in sea_nodes())
+    along, across = sea_nodes()
+    reach = float(math.hypot(np.abs(along[:, 0]).max(), np.abs(across[:, 0]).max()))
+    nodes_in, nodes_across = (wp.array(x, dtype=wp.vec2, device=device) for x in (along, across))
 
     def compute() -> dict[str, np.ndarray]:
         albedo = build_albedo_table(eta, device, levels=levels, mu_count=mu_count,
@@ -567,7 +575,7 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
         def part(lo: int, hi: int) -> None:
             if hi > lo:
                 wp.launch(rough_sky_table, dim=(hi - lo, elevations, azimuths),
-                          inputs=[sky_table, glints, nodes_in, nodes_across, float(eta),
+                          inputs=[sky_table, glints, nodes_in, nodes_across, reach, float(eta),
                                   float(alpha_max), int(samples), lo, sky], device=device)
 
         parallel.run_all([lambda lo=int(a), hi=int(b): part(lo, hi)
