@@ -7,9 +7,9 @@ sky is the lobe integral
 
     L_r(v) = int L_sky(l) D(h) G2(v, l) F(v.h) / (4 n.v) dl,
 
-not one sky sample in the mirror direction. Per sky (once per `Renderer`) two tables are
-built by Warp kernels, for a mean normal that is up and an isotropic lobe of Beckmann
-roughness alpha (per-axis slope variance alpha^2 / 2):
+not one sky sample in the mirror direction. Per sky and spectrum (once per `Renderer`)
+two tables are built by Warp kernels, for a mean normal that is up and an isotropic lobe
+of Beckmann roughness alpha (per-axis slope variance alpha^2 / 2):
 
 - ``albedo[level, j]``: the directional albedo A(mu, alpha) = int f cos(l) dl with the
   exact dielectric Fresnel and height-correlated Smith masking (Beckmann's erf Lambda),
