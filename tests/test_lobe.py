@@ -250,6 +250,26 @@ def test_a_flat_sea_brings_back_no_glitter(env, tables):
     np.testing.assert_array_equal(flat.sky.numpy(), tables.sky.numpy())
 
 
+def test_the_renderer_builds_its_lobe_tables_once_per_spectrum():
+    # The tables hold the sea's glitter, so they belong to the frame's spectrum: built on
+    # the first frame, kept for the later frames of the same sea (a sequence builds them
+    # once), built anew for a frame of another sea, whose glitter they then hold.
+    cfg = view_config(-90.0, -10.0, 30.0, 16, 9)
+    r = Renderer(cfg)
+    assert r.lobes is None
+    sim = OceanSimulation(cfg)
+    r.render(sim.frame(0.0), 0.0)
+    first = r.lobes
+    r.render(sim.frame(0.5), 0.5)
+    assert r.lobes is first
+    rough = cfg.model_copy(update={"ocean": cfg.ocean.model_copy(
+        update={"spectrum": cfg.ocean.spectrum.model_copy(update={"wind_speed": 20.0})})})
+    r.render(OceanSimulation(rough).frame(0.0), 0.0)
+    assert r.lobes is not first
+    assert not np.array_equal(r.lobes.sky.numpy(), first.sky.numpy())
+    np.testing.assert_array_equal(r.lobes.albedo.numpy(), first.albedo.numpy())
+
+
 # --------------------------------------------------------------------------------------
 # The sun's glitter against Cox and Munk
 # --------------------------------------------------------------------------------------
