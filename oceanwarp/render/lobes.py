@@ -427,8 +427,9 @@ def rough_sky_table(sky_table: wp.array2d(dtype=wp.vec3), sg: SeaGlitter,
                 wsum += w
     # The steepest node tilts a reflection by at most twice its angle: where even that
     # leaves every ray above Smith's reach (`MASKED_A_MAX`), nothing is masked.
-    tilt = 2.0 * wp.atan(sigma * nodes_reach)
-    low = wp.sin(wp.asin(wp.clamp(mu, -1.0, 1.0)) - tilt)
+    low = wp.float32(1.0)
+    if sg.on != 0:
+        low = wp.sin(wp.asin(wp.clamp(mu, -1.0, 1.0)) - 2.0 * wp.atan(sigma * nodes_reach))
     if sg.on != 0 and (low <= 0.0 or low <= MASKED_A_MAX * alpha * wp.sqrt(1.0 - low * low)):
         # The masked rays sit where the lobe's slopes tilt the reflection down to the
         # horizon: a band across the plane of incidence, far out in the Gaussian's tail
@@ -561,11 +562,12 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
     lt.alpha_max = float(alpha_max)
     lt.radiance = sky_table
     glints = sea if sea is not None else SeaGlitter()  # on = 0: the sky alone
-    along, across = sea_nodes()
-    reach = float(math.hypot(np.abs(along[:, 0]).max(), np.abs(across[:, 0]).max()))
-    nodes_in, nodes_across = (wp.array(x, dtype=wp.vec2, device=device) for x in (along, across))
 
     def compute() -> dict[str, np.ndarray]:
+        along, across = sea_nodes()
+        reach = float(math.hypot(np.abs(along[:, 0]).max(), np.abs(across[:, 0]).max()))
+        nodes_in, nodes_across = (wp.array(x, dtype=wp.vec2, device=device)
+                                  for x in (along, across))
         albedo = build_albedo_table(eta, device, levels=levels, mu_count=mu_count,
                                     alpha_max=alpha_max, samples=albedo_samples)
         sky = wp.empty((levels, elevations, azimuths), dtype=wp.vec3, device=device)
@@ -582,10 +584,10 @@ def build_lobe_tables(sky_table: wp.array, eta: float, device="cpu", *,
                           for a, b in zip(bounds[:-1], bounds[1:], strict=True)], "lobes")
         return {"albedo": albedo.numpy(), "sky": sky.numpy()}
 
-    # Kept between processes (`table_cache`; 0.45 s of a CPU start-up otherwise): keyed
-    # by the sky table's own values, so any sky or sun that changes it computes anew.
-    key = (sky_digest or table_cache.array_digest(sky_table), _sea_key(sea),
-           (SEA_NODES_IN, SEA_NODES_ACROSS, SEA_TAIL), float(eta),
+    # Kept between processes (`table_cache`; 0.9 s of a CPU start-up otherwise): keyed
+    # by the sky table's own values and the sea's glitter, so any sky, sun or spectrum
+    # that changes them computes anew.
+    key = (sky_digest or table_cache.array_digest(sky_table), _sea_key(sea), float(eta),
            elevations, azimuths, levels, mu_count, float(alpha_max), int(samples),
            int(albedo_samples), table_cache.package_digest(), table_cache.device_key(device))
     tables = table_cache.kept("lobes", key, compute)
