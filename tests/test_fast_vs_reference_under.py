@@ -70,63 +70,59 @@ EDGE_DEG = 5.0
 """Half-width [deg] of the band about Snell's window's edge left out of window and ring."""
 SUN_DEG = 20.0
 """Radius [deg] of the region about the refracted sun."""
-LOW_SUN = ("the water's own light under a low sun is kept too close to the refracted "
-           "sun's direction (FORWARD_GAP)")
+NEAR_SURFACE = ("the light entering beyond Snell's cone is too bright near the surface "
+                "(NEAR_SURFACE_GAP)")
+DEEP_LEVEL = "the low sun's light seen level is too dim (NEAR_SURFACE_GAP)"
 KNOWN = {
-    # (case, region): fast / reference at SPP paths (seed 3); [pooled: against 256 other
-    # paths, seeds 3 and 7 at 128, measured before the lobe was carried by the surface's
-    # Jacobian (`sampling.world_slope_covariance`), which moved level_low_clear's sun from
-    # 1.16 to 1.05 and window_clear's level from 1.12 to 1.02 (now plain tests)]; and why
-    # it is not met.
-    ("level_low_chl1", "ring"): f"0.73 [0.80]: {LOW_SUN}",
-    ("level_low_chl1", "level"): f"0.60 [0.61]: {LOW_SUN}",
-    ("level_low_chl1", "down"): f"0.74 [0.64]: {LOW_SUN}",
-    ("level_low_chl1", "sun"): f"1.85 [2.24]: {LOW_SUN}",
-    ("level_low_clear", "ring"): f"0.80 [0.71]: {LOW_SUN}",
-    ("level_low_clear", "level"): f"0.74 [0.75]: {LOW_SUN}",
-    ("level_low_clear", "down"): f"0.86 [0.92; the two seeds differ by 18 %]: {LOW_SUN}",
-    ("level_high_chl1", "level"): "0.84 [0.94; the two seeds differ by 9 %]: the "
-                                  "reference's noise at 64 paths",
-    ("window_chl1", "level"): "1.39 [1.04; 110 pixels, the two seeds differ by 23 %]: the "
+    # (case, region): fast / reference at SPP paths (seed 3) [against 256 other paths,
+    # seed 7], and why it is not met.
+    ("level_high_chl1", "level"): "0.86 [0.98]: the reference's noise at 64 paths",
+    ("level_low_chl1", "level"): f"0.85 [0.83]: {DEEP_LEVEL}",
+    ("level_low_chl1", "sun"): f"2.28 [2.19]: {NEAR_SURFACE}",
+    ("level_low_clear", "level"): f"0.86 [0.83]: {DEEP_LEVEL}",
+    ("level_low_clear", "down"): f"0.87 [0.92]: {DEEP_LEVEL}",
+    ("level_low_clear", "sun"): f"1.27 [1.24]: {NEAR_SURFACE}",
+    ("window_chl1", "ring"): f"1.27 [1.24]: {NEAR_SURFACE}",
+    ("window_chl1", "level"): "1.52 [1.13; 110 pixels at grazing total reflection]: the "
                               "reference's noise",
-    ("window_chl1", "sun"): "1.14 [1.15]: the sun's glow through the window (FORWARD_GAP)",
-    ("window_clear", "ring"): "0.79 [0.80]: the sun's part of the ring (69 % of the "
-                              "reference's) is 0.63 of it, the sky's 1.17 (FORWARD_GAP)",
+    ("window_chl1", "sun"): "1.14 [1.15]: the sun's glow through the window",
 }
 """Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
 BORDERLINE = {
-    ("window_chl1", "window"): "1.09 [1.10]: the sky's glow (`water_glow`) adds 6 %",
+    ("window_clear", "ring"): "0.905 [0.905]",
 }
 """Regions measured at the 10 % edge."""
-FORWARD_GAP = """Diagnosis. High sun: every region within 10 % (ring, level, down 0.94-1.04 clear,
-0.95-0.96 Chl 1 but level, whose 0.84 is the reference's noise: 0.94 pooled). Low sun
-(10 degrees; refracted 47 degrees from the zenith, toward the camera's azimuth): the
-misses are all in the water's own light (the fog pass: `renderer.water_view_below`),
-0.52-0.92 of the reference in ring, level and down (clear), 0.59-0.74 (Chl 1), and 2.2x
-within 20 degrees of the refracted sun for Chl 1 (1.0 clear); the surface's reflection
-and transmission there are small (< 0.2 of the reference). Split by the sky alone
-(sun.intensity 0, 128 paths) clear water's sky light is 0.65 / 0.86 / 0.83 of the
-reference (ring / level / down) and Chl 1's 0.55 / 0.60 / 0.82; the sun's 0.79 / 0.69 /
-0.88 and 0.96 / 0.62 / 0.59, and 1.4 (clear) / 3.0 (Chl 1) near the refracted sun: the
-light is about right in total but kept too close to its direction. Not the cause
-(measured): the glow's angular model -- the forward peak's part of HG(g^n) between
-orders 1 and 3 -- equals the exact Poisson mixture of the peak's n-fold convolutions
-(from its Legendre moments, g = 0.967) within 5 % at 0-60 degrees for tau 0.2 and 2.
-Not modelled, and candidates: slant paths (light spread far from a low beam travelled
-further than z / mu_s), the multiple-scattering source's angular shape (isotropic here;
-the downwelling diffuse field is not), the sky's light near the critical angle.
-Measured on the way (pooled): with the glow as plain HG(g^n) about the mean beam and no
-sky glow the low sun's ring / level / down were 0.68 / 0.80 / 0.99 (clear) and 0.72 / 0.69
-/ 0.81 (Chl 1), and Chl 1's sun region 1.44, but that glow's wings double-counted the
-scaled medium's and its back-scattering added 10-20 % to the high sun's upwelling; without
-delta-Eddington scaling (plain quasi-single scattering, c' = a + b_b) Chl 1's sun region
-was 7x and the window 1.4x; single scattering with the full c and no glow left Chl 1's
-level views at 0.13-0.5. Light scattered once by the peak as the exact single-scattering
-path integral of the unscattered beam (full HG, the beam decaying with c) beside the
-scaled medium's of the peak-scattered beam, the glow for orders 2 and more: with the view
-ray attenuated by c'' the low sun's ring read 0.94 / 1.04 (clear / Chl 1) but its sun
-region 1.78 / 4.40 and Chl 1's window 1.12-1.24; attenuated by c, every level view fell
-(high sun 0.65-0.91, low sun 0.53-0.82, sun region 1.60 / 2.11). Not kept."""
+NEAR_SURFACE_GAP = """Diagnosis (the light field of `water_light`; 256 reference paths, seed 7, sun on
+less sun off for the sun's part, sun.intensity 0 for the sky's).
+- A level sea (no waves, no roughness), 3 m down, sun 10 degrees: ring / level / down / sun
+  region 0.92 / 0.91 / 0.97 / 0.95 (Chl 1); by light, the sky's 0.89-0.97 and the sun's
+  0.89-0.98. The plane-parallel solve is the medium's transport (its irradiance
+  reflectance within 2.5 % of the reference's photon Monte Carlo: tests/
+  test_water_light.py).
+- The same sea with the default's slopes as microfacets only (a flat surface, slope
+  variance 0.019 per axis): sky 0.90-0.99, sun 0.91-1.00 in every region; at 0.0095 (the
+  default's unresolved part alone) 0.89-0.98. Without the sky refracted by the slopes
+  (Snell's cone only) the sky's part read 0.33-0.87.
+- The real sea (resolved waves of slope variance about 0.008 per axis, plus the
+  unresolved 0.0095 as microfacets): the sun region's sun 2.3x and its sky 1.9x, the
+  level view's 0.82-0.85, the ring's 1.0. The reference's sun region is converged
+  (0.0251 / 0.0261 / 0.0257 / 0.0268 at seeds 3, 7, 11, 13, 256 paths; the brightest 1 % of
+  its pixels hold 1.5-2 % of it). So with resolved waves the reference puts less light
+  beyond Snell's cone near the surface (the sun region looks up through 6 m of water at
+  61-67 degrees from the zenith; the window's ring at 53 degrees and more) and more far
+  from it than a Cox-Munk refraction of the whole slope variance gives.
+- Measured and not kept: the sun's beams from a ray cast on the reference's own surface
+  (resolved normals, shadowing by the waves; 400k rays, first refraction; its
+  inter-reflection adds 1.7 %) read the sun region 1.06 but ring / level / down 0.63-0.69;
+  beams of the unresolved slopes alone, sun region 1.02 (Chl 1) / 0.77 (clear), ring and
+  level 0.67-0.77; Smith's shadowing per facet in the facet's own frame (renormalised),
+  no change (2.36); the peak's cone 4 / 15 / 25 degrees instead of 8: sun region 2.14 /
+  2.07 / 1.89, level 0.86 / 0.79 / 0.78.
+- Before the solve (single scattering of a delta-Eddington-scaled medium plus an
+  isotropic multiple-scattering source sized to the body above), the low sun's ring /
+  level / down read 0.73 / 0.60 / 0.74 (Chl 1) and 0.80 / 0.74 / 0.86 (clear), the flat
+  sea's 0.73 / 0.77 / 0.68: delta-Eddington's scaled phase function back-scatters 1.6x the
+  particles' b_b (HG of g = 0.95)."""
 
 
 def case_config(name: str):
@@ -238,7 +234,7 @@ def test_total_internal_reflection_shows_the_water_below():
     toward the mirror direction, seen through the water to the surface, plus the water's
     light along that ray: L = T(t) L_w(0, r) + L_path(t) (`renderer.water_view_below`,
     L_w(0, r) that of a ray starting just below the surface along the mirror direction r).
-    Inside the window: T(t) [exp(-g^2 b_p t) n^2 (1 - F) L_sky(refracted) + F L_w(0, r)]
+    Inside the window: T(t) [exp(-f b_p t) n^2 (1 - F) L_sky(refracted) + F L_w(0, r)]
     + L_path(t), the radiance of the sky gaining n^2 as it enters the denser water (and the
     light the particles' forward peak takes from it coming back as the glow in L_path).
     Both within 1e-4 relative (float32 arithmetic of the same terms)."""
@@ -274,7 +270,9 @@ def test_total_internal_reflection_shows_the_water_below():
 
     medium = optics.water_medium(cfg.water)
     b_p = (1.0 - np.asarray(medium.molecular_fraction)) * np.asarray(medium.scattering)
-    peak = np.asarray(medium.particle_g) ** 2 * b_p  # what the forward peak takes
+    from oceanwarp.render import water_light
+
+    peak = water_light.peak_split(medium.particle_g)[0] * b_p  # what the forward peak takes
     direct = np.exp(-peak[None, :] * t[:, col, None])
     want = tr * (direct * (n * n * (1.0 - f))[:, None] * sky + f[:, None] * below) + path
     np.testing.assert_allclose(img[window, col], want[window], rtol=1e-4)

@@ -96,24 +96,19 @@ plus sky and sea ambient.
 A camera under the water (`water_view_below`, `water_below_terms`) sees:
 
 - The water's own light along the view ray, t metres from depth z (to the surface, or
-  without end): `water_radiance`, the source J exp(-K depth) of each kind of light
-  integrated in closed form against the ray's attenuation (`_column`). Single
-  scattering of a delta-Eddington-scaled medium (Joseph, Wiscombe and Weinman 1976: the
-  particles' fraction g^2 scattered into their forward peak goes on with the light,
-  b_p' = (1 - g^2) b_p, g' = g / (1 + g), extinction c'' = a + b_w + b_p'): of the sun
+  without end): `water_radiance`, L_s(z, w) - exp(-c'' t) L_s(z', w) of the scattered
+  light field L_s of the plane-parallel sea (`water_light.solve`: successive orders of
+  scattering, the particles' forward peak truncated at an 8-degree cone, their
+  Henyey-Greenstein phase function exact beyond it, molecules by Morel 1974), which is
+  exact along any ray of a horizontally uniform medium. Its light: the sun and the sky
   refracted by every slope of the sea (Gaussian, the frame's total slope covariance,
-  Cox and Munk 1954; a 24 x 24 Gauss-Hermite rule, `sun_light_in_water`) and of the sky
-  refracted into Snell's cone (`sky_light_in_water`), both tabulated once per sky over
-  the light's direction (`water_single_table`, molecular p_w of Morel 1974 and the
-  scaled HG); plus an isotropic multiple-scattering source per kind, decaying as
-  exp(-(a + b_b) z / mu), sized so that the upwelling light is the calibrated body of
-  `_body` (an isotropic source seen from above gives J mu / (c' (mu + mu_v)), the
-  body's path-length factor), less single scattering's share; the sky's at this sky's
-  own mean cosine under water.
+  Cox and Munk 1954; Gauss-Hermite rules with Smith's shadowing,
+  `water_light.refracted_beams`), solved once per sea and sky (1.6 s on two cores).
 - The sun's glow (`water_glow`): the light of the truncated forward peak, after a
-  Poisson number n of such scatterings (mean tau / (1 - exp(-tau)), tau = g^2 b_p z /
-  mu) spread about the beam as HG of g^n; what comes straight through from the sun is
-  then exp(-c t) (c = a + b).
+  Poisson number n of such scatterings (mean tau / (1 - exp(-tau)), tau = f b_p z /
+  mu) spread about the beam by n of the peak's deflections in a row
+  (`water_light.peak_table`); what comes straight through from the sun is then
+  exp(-c t) (c = a + b).
 - The surface from below through the lobe of the unresolved slopes (`surface_below_terms`:
   the lobe's albedo from inside, pre-integrated, exact Fresnel and TIR): Snell's
   window n^2 (1 - F) x the sky refracted out (radiance in water is n^2 that in air),
@@ -151,7 +146,18 @@ from oceanwarp.ocean.sampling import (
     sample_normal,
     world_slope_covariance,
 )
-from oceanwarp.render import adaptive, blocking, brdf, camera, colour, lobes, march, scene, sky
+from oceanwarp.render import (
+    adaptive,
+    blocking,
+    brdf,
+    camera,
+    colour,
+    lobes,
+    march,
+    scene,
+    sky,
+    water_light,
+)
 from oceanwarp.render.bounds import surface_bounds
 from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, tests)
     SKY_IRRADIANCE_SAMPLES,
@@ -204,10 +210,15 @@ HORIZON_FAR = wp.constant(1000.0)
 WATER_FAR = wp.constant(1.0e6)
 """Length [m] of a view ray under water that meets nothing (optically infinite)."""
 WATER_TABLE_ZENITHS = 65
-"""Rows of the in-water single-scattering tables (`water_single_table`), uniform in the
+"""Rows of the in-water light tables (`water_light.solve`, `water_light.peak_table`), uniform in the
 light direction's angle from the zenith over [0, pi]."""
 WATER_TABLE_AZIMUTHS = 33
 """Columns, uniform in the azimuth from the refracted sun's over [0, pi]."""
+FIELD_NODES = wp.constant(water_light.TAU_NODES)
+"""Depth nodes per channel of `ShadeParams.water_field`."""
+FIELD_TAU_SCALE = wp.constant((water_light.TAU_GROWTH - 1.0) / water_light.TAU_FIRST)
+FIELD_INV_LOG_GROWTH = wp.constant(1.0 / math.log(water_light.TAU_GROWTH))
+"""The node of optical depth tau: log(1 + tau FIELD_TAU_SCALE) FIELD_INV_LOG_GROWTH."""
 WINDOW_EDGE_Y = wp.constant(0.01)
 """Elevation (sine) of the sky direction read through facets at the edge of Snell's
 window, where the mean facet's refraction grazes or fails [1]."""
@@ -274,33 +285,28 @@ class ShadeParams:
     body_particle_g: wp.vec3
     """Henyey-Greenstein asymmetry of the particles per channel [1]."""
     water_extinction: wp.vec3
-    """c'' = a + b_w + (1 - g^2) b_p per channel [1/m]: the delta-Eddington-scaled extinction
-    that single scattering's light and the view ray decay with (`water_radiance`)."""
+    """c'' = a + b_w + (1 - f) b_p per channel [1/m]: the extinction of the medium with the
+    particles' forward peak truncated (`water_light`), that the light field and the view
+    ray decay with (`water_radiance`)."""
     water_peak: wp.vec3
-    """g^2 b_p: the particles' scattering into their forward peak per channel [1/m]
-    (delta-Eddington's truncated part: `water_glow`)."""
+    """f b_p: the particles' scattering into their truncated forward peak per channel
+    [1/m] (`water_light.peak_split`: `water_glow`)."""
     water_sun_glow1: wp.array2d(dtype=wp.vec3)
-    """The refracted sun's light spread by one forward-peak scattering, sum E_b P(g) [E0/sr]
-    over the light's direction, P the peak's part of HG (`water_peak_table`)."""
+    """The refracted sun's light spread by one forward-peak scattering, sum E_b P [E0/sr]
+    over the light's direction, P the truncated peak of HG (`water_light.peak_table`)."""
     water_sun_glow3: wp.array2d(dtype=wp.vec3)
-    """... by three, of g^3 (`water_glow` interpolates in the mean order)."""
+    """... by three in a row (`water_glow` interpolates in the mean order)."""
     water_sky_glow1: wp.array2d(dtype=wp.vec3)
     """The refracted sky's light spread by one forward-peak scattering [E0/sr]."""
     water_sky_glow3: wp.array2d(dtype=wp.vec3)
     """... by three."""
-    water_ms_sun: wp.vec3
-    """Isotropic multiple-scattering source of the refracted sun just below the surface per
-    unit E_0 (its irradiance on the horizontal under water) [1/(m sr)] (`water_radiance`)."""
-    water_ms_sky: wp.vec3
-    """... and of the sky, per unit sky irradiance on the horizontal above [1/(m sr)]."""
     water_mu_sky: float
     """Irradiance-weighted mean cosine under water of this sky's refracted light [1]
-    (`sky_light_in_water`; 0.86 for a uniform sky, less where the sky is bright low)."""
-    water_sun_single: wp.array2d(dtype=wp.vec3)
-    """Single scattering of the sun refracted by the sea's slopes just below the surface,
-    b sum p E_b [E0/(m sr)] (`sun_light_in_water`, `water_single_table`)."""
-    water_sky_single: wp.array2d(dtype=wp.vec3)
-    """... and of the refracted sky, b int p L dw (`sky_light_in_water`)."""
+    (`water_light.sky_in_water`; 0.86 for a uniform sky, less where the sky is bright low)."""
+    water_field: wp.array2d(dtype=float)
+    """The scattered light field under water L_s(tau, w) [E0/sr] (`water_light.solve`):
+    rows (channel, depth node, zenith), columns the azimuth; each channel on its own
+    optical-depth nodes `water_light.tau_grid` (tau = c'' z)."""
     scatter: wp.vec3
     k_crest: float
     k_view: float
@@ -516,34 +522,11 @@ def _deep_color(sh: ShadeParams, sun_cos: float):
 
 
 @wp.func
-def _column_channel(j0: float, k: float, c: float, z: float, w_y: float, t: float):
-    """int_0^t j0 exp(-k (z + s w_y)) exp(-c s) ds: the light a source j0 exp(-k depth)
-    [1/(m sr)] sends along t metres of a view ray from depth z whose light travels with
-    vertical component w_y (the point s metres out lies at depth z + s w_y), attenuated
-    by c [1/m]: j0 (exp(-k z) - exp(-k z - q t)) / q, q = c + k w_y (t (1 - q t / 2) for
-    |q t| < 1e-4)."""
-    q = c + k * w_y
-    x = q * t
-    e = wp.exp(-k * z)
-    if wp.abs(x) < 1.0e-4:
-        return j0 * e * t * (1.0 - 0.5 * x)
-    return j0 * (e - wp.exp(-k * z - x)) / q
-
-
-@wp.func
-def _column(j0: wp.vec3, k: wp.vec3, c: wp.vec3, z: float, w_y: float, t: float):
-    """`_column_channel` per channel."""
-    return wp.vec3(_column_channel(j0[0], k[0], c[0], z, w_y, t),
-                   _column_channel(j0[1], k[1], c[1], z, w_y, t),
-                   _column_channel(j0[2], k[2], c[2], z, w_y, t))
-
-
-@wp.func
 def _table_coord(sh: ShadeParams, w: wp.vec3):
-    """Where the light direction ``w`` falls in the `water_single_table` grid: (row, column,
+    """Where the light direction ``w`` falls in the in-water tables' grid: (row, column,
     their fractions), shared by every table of one direction."""
-    ne = sh.water_sun_single.shape[0]
-    na = sh.water_sun_single.shape[1]
+    ne = sh.water_sun_glow1.shape[0]
+    na = sh.water_sun_glow1.shape[1]
     sx = sh.body_sun_w[0]
     sz = sh.body_sun_w[2]
     sl = wp.sqrt(sx * sx + sz * sz)
@@ -560,7 +543,7 @@ def _table_coord(sh: ShadeParams, w: wp.vec3):
 
 @wp.func
 def _table_at(tab: wp.array2d(dtype=wp.vec3), c: wp.vec4):
-    """Bilinear value of a `water_single_table` at `_table_coord` ``c``."""
+    """Bilinear value of an in-water table (vec3) at `_table_coord` ``c``."""
     i = int(c[0])
     j = int(c[1])
     fx = c[2]
@@ -576,43 +559,56 @@ def water_radiance(sh: ShadeParams, z: float, w: wp.vec3, t: float):
 
 
 @wp.func
+def _field_channel(sh: ShadeParams, ch: int, tau: float, c: wp.vec4):
+    """One channel of `water_field` at optical depth ``tau`` toward `_table_coord` ``c``:
+    linear between the depth nodes, bilinear in the angles; 0 below the last node."""
+    kf = wp.log(1.0 + tau * FIELD_TAU_SCALE) * FIELD_INV_LOG_GROWTH
+    if kf >= float(FIELD_NODES - 1):
+        return 0.0
+    k = int(kf)
+    fk = kf - float(k)
+    tab = sh.water_field
+    ne = tab.shape[0] / (3 * FIELD_NODES)
+    i = int(c[0])
+    j = int(c[1])
+    fx = c[2]
+    fy = c[3]
+    r = (ch * FIELD_NODES + k) * ne + i
+    a = (tab[r, j] * (1.0 - fy) + tab[r, j + 1] * fy) * (1.0 - fx) + (
+        tab[r + 1, j] * (1.0 - fy) + tab[r + 1, j + 1] * fy) * fx
+    r = r + ne
+    b = (tab[r, j] * (1.0 - fy) + tab[r, j + 1] * fy) * (1.0 - fx) + (
+        tab[r + 1, j] * (1.0 - fy) + tab[r + 1, j + 1] * fy) * fx
+    return a + (b - a) * fk
+
+
+@wp.func
 def _water_radiance_at(sh: ShadeParams, z: float, w: wp.vec3, t: float, c: wp.vec4):
     """Path radiance in the water [E0/sr]: the light scattered toward the eye along t
     metres of a view ray that starts at depth z [m] and sees light travelling along ``w``
-    (the reverse of the view direction; t = WATER_FAR for a ray that ends nowhere).
+    (the reverse of the view direction; t = WATER_FAR for a ray that ends nowhere);
+    ``c`` = `_table_coord` of w.
 
-    Quasi-single scattering (Gordon 1973): the refracted sun is a beam of irradiance
-    E_0 / mu_s (E_0 = E_sun l.y (1 - F_sun) on the horizontal under water, mu_s its
-    cosine) that decays with depth as exp(-(a + b_b) z / mu_s) -- light the particles
-    scatter forward goes on with it -- and the view ray is attenuated by the same
-    c' = a + b_b. Each point of the ray scatters toward the eye
-    [b_w p_w(psi) + b_p p_HG(psi)] E_0 / mu_s (psi the angle between the sun's and the
-    light's directions; p_w = 3 (1 + k cos^2 psi) / (4 pi (3 + k)), Morel 1974; p_HG of
-    the particles' asymmetry g) plus an isotropic multiple-scattering source
-    ``water_ms_sun`` E_0 of the same decay, and the sky's ``water_ms_sky`` E_sky decaying
-    as exp(-c' z / mu_sky). The multiple-scattering sources are what the calibrated body
-    (`_body`: Gordon et al. 1988's rrs, Lee et al. 2002, `optics.body_gain`) asks of the
-    upwelling light beyond single scattering: an isotropic source J exp(-K z) seen
-    from above gives L_u(0-, mu_v) = J mu / (c' (mu + mu_v)), the body's path-length
-    factor, so that looking down this is the body at every depth (`_column`)."""
-    l = sh.sun_dir
-    e_0 = sh.sun_irradiance * (wp.max(l[1], 0.0) * (1.0 - sh.sun_fresnel))
-    inv_s = 1.0 / wp.max(sh.body_mu_sun, 1.0e-3)
-    inv_k = 1.0 / wp.max(sh.water_mu_sky, 1.0e-3)
-    ce = sh.water_extinction
-    cq = sh.attenuation
-    single = _column(_table_at(sh.water_sun_single, c), ce * inv_s, ce, z, w[1], t) + (
-        _column(_table_at(sh.water_sky_single, c), ce * inv_k, ce, z, w[1], t))
-    multiple = _column(wp.cw_mul(e_0, sh.water_ms_sun), cq * inv_s, cq, z, w[1], t) + _column(
-        wp.cw_mul(sh.sky_irradiance, sh.water_ms_sky), cq * inv_k, cq, z, w[1], t)
-    return single + multiple
+    Exact in the plane-parallel medium of `water_light`: the scattered field L_s obeys
+    the transfer equation along the ray, so the ray gathers L_s(z, w) - exp(-c'' t)
+    L_s(z + t w.y, w) (the field where the ray ends, seen through the water between)."""
+    z_end = wp.max(z + t * w[1], 0.0)
+    out = wp.vec3(0.0)
+    for ch in range(3):
+        ce = sh.water_extinction[ch]
+        v = _field_channel(sh, ch, ce * z, c)
+        x = ce * t
+        if x < 80.0:
+            v = v - wp.exp(-x) * _field_channel(sh, ch, ce * z_end, c)
+        out[ch] = wp.max(v, 0.0)
+    return out
 
 
 @wp.func
 def _glow_weights(peak: float, z: float, mu: float, c: float):
     """(light scattered at least once by the forward peak at depth z, interpolation weight
     of the third order's table) of one channel: the light E exp(-c'' z / mu) (1 - exp(-tau))
-    of tau = g^2 b_p z / mu, its mean order n = tau / (1 - exp(-tau)) in [1, 3]."""
+    of tau = f b_p z / mu, its mean order n = tau / (1 - exp(-tau)) in [1, 3]."""
     tau = peak * z / mu
     if tau <= 1.0e-6:
         return 0.0, 0.0
@@ -634,13 +630,14 @@ def _glow_kind(sh: ShadeParams, one: wp.vec3, three: wp.vec3, z: float, mu: floa
 @wp.func
 def water_glow(sh: ShadeParams, z: float, w: wp.vec3, c: wp.vec4):
     """The glow at depth z [m] toward the light direction ``w`` [E0/sr]: the light the
-    particles scattered into their forward peak (delta-Eddington's truncated g^2 of b_p,
-    which `water_radiance`'s scaled medium sends on with the light), spread about each
-    direction of the refracted sun and sky: after n such scatterings light is spread
-    close to HG of g^n (HG's Legendre moments multiply); n is Poisson of mean tau = g^2
-    b_p z / mu, the light scattered at least once E exp(-c'' z / mu) (1 - exp(-tau)) with
-    mean order n = tau / (1 - exp(-tau)), between the tables of g and g^3 (c'' the scaled
-    medium's extinction, mu the sun's cosine under water or the sky's mean cosine);
+    particles scattered into their forward peak (the truncated share f of b_p,
+    `water_light.peak_split`, which the solved medium sends on with the light), spread
+    about each direction of the refracted sun and sky: after n such scatterings light is
+    spread as n of the peak's deflections in a row (`water_light.peak_phase`); n is
+    Poisson of mean tau = f b_p z / mu, the light scattered at least once
+    E exp(-c'' z / mu) (1 - exp(-tau)) with mean order n = tau / (1 - exp(-tau)), between
+    the tables of orders 1 and 3 (c'' the truncated medium's extinction, mu the sun's
+    cosine under water or the sky's mean cosine);
     ``c`` = `_table_coord` of w."""
     mu_s = wp.max(sh.body_mu_sun, 1.0e-3)
     mu_k = wp.max(sh.water_mu_sky, 1.0e-3)
@@ -871,7 +868,7 @@ def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     z = wp.max(-(eye_y + t * d[1]), 0.0)
     refl, trans, sun = surface_below_terms(sh, sky_table, -n, cov, v, z)
     # The light that the particles' forward peak scatters on the way is the glow
-    # (`water_glow`): what comes straight through is exp(-(c'' + g^2 b_p) t) = exp(-c t).
+    # (`water_glow`): what comes straight through is exp(-(c'' + f b_p) t) = exp(-c t).
     trans = wp.cw_mul(trans + sun, _transmittance(sh.water_peak, t))
     return refl, trans, foam, n
 
@@ -1123,21 +1120,6 @@ def _refracted_sky_cosine(ior: float, samples: int = 1024) -> float:
     return float(np.sum(mu_w * t) / np.sum(t))
 
 
-def water_peak_table(light_dirs, light, g, sun_dir) -> np.ndarray:
-    """`water_single_table`'s grid of the light spread by HG's forward peak alone: the
-    delta-Eddington split p_HG(g) = f P + (1 - f) p_HG(g'), f = g^2, g' = g / (1 + g)
-    (Joseph et al. 1976) read as the peak's own spread P = (p_HG(g) - (1 - f) p_HG(g')) / f
-    (>= 0), so that the scaled medium's single scattering (its p_HG(g')) and the glow
-    together scatter as HG of g [E0/sr]."""
-    g = np.asarray(g, dtype=np.float64)
-    f = g * g
-    g_rest = g / (1.0 + g)
-    zero, one = np.zeros(3), np.ones(3)
-    full = water_single_table(light_dirs, light, zero, one, g, 0.0, sun_dir)
-    rest = water_single_table(light_dirs, light, zero, one, g_rest, 0.0, sun_dir)
-    return np.maximum(full - (1.0 - f) * rest, 0.0) / np.maximum(f, 1e-12)
-
-
 @wp.kernel
 def _water_view_below_kernel(sh: ShadeParams, eye_y: wp.array(dtype=float),
                              d: wp.array(dtype=wp.vec3), t: wp.array(dtype=float),
@@ -1171,88 +1153,6 @@ def water_view_below_np(renderer: Renderer, frame: OceanFrame, eye_y, d, t,
                       wp.array(d, dtype=wp.vec3, device=device),
                       wp.array(t, dtype=float, device=device), tr, path], device=device)
     return tr.numpy().reshape(*shape, 3), path.numpy().reshape(*shape, 3)
-
-
-def sky_light_in_water(radiance_fn, ior: float, zeniths: int = 32,
-                       azimuths: int = 64) -> tuple[np.ndarray, np.ndarray]:
-    """(directions (N, 3), L_w dw_w (N, 3) [E0]): the sky refracted into the water by a flat
-    surface, as propagation directions in water (down) and each one's radiance times
-    solid angle: L_w dw_w = (1 - F) L_sky (cos theta_air / cos theta_w) dw_air (radiance
-    gains n^2, solid angle shrinks by n^2 cos_air / cos_w). Midpoint rule over the sky's
-    hemisphere; ``radiance_fn`` (N, 3) directions -> the sky's radiance (no sun disk)."""
-    th = (np.arange(zeniths) + 0.5) * (0.5 * math.pi / zeniths)
-    ph = (np.arange(azimuths) + 0.5) * (2.0 * math.pi / azimuths)
-    th, ph = np.meshgrid(th, ph, indexing="ij")
-    sa, ca = np.sin(th).ravel(), np.cos(th).ravel()
-    up = np.stack([sa * np.cos(ph.ravel()), ca, sa * np.sin(ph.ravel())], axis=-1)
-    lum = np.asarray(radiance_fn(up), dtype=np.float64).reshape(-1, 3)
-    cw = np.sqrt(1.0 - (1.0 - ca**2) / ior**2)
-    f = brdf.fresnel_dielectric_np(ca, np.full_like(ca, ior))
-    d_omega = sa * (0.5 * math.pi / zeniths) * (2.0 * math.pi / azimuths)
-    wi = np.stack([-up[:, 0] / ior, -cw, -up[:, 2] / ior], axis=-1)
-    return wi, lum * ((1.0 - f) * ca / cw * d_omega)[:, None]
-
-
-def sun_light_in_water(sun_dir, sun_irradiance, ior: float, slope_cov,
-                       nodes: int = 24) -> tuple[np.ndarray, np.ndarray]:
-    """(directions (N, 3), E_b (N, 3) [E0]): the sun refracted into the water by the sea's
-    Gaussian slopes (per-axis covariance ``slope_cov`` = (var_xx, var_zz, cov_xz), Cox and
-    Munk 1954): for each facet slope of a nodes x nodes Gauss-Hermite product rule, the
-    refracted beam's direction and its irradiance normal to the beam, E_sun (l.m)+ (1 -
-    F(l.m)) / (m.y mu_w) times the rule's weight -- the flux per horizontal area a facet
-    passes (its area per horizontal area is 1 / m.y) over the beam's cosine mu_w. Facets
-    facing away from the sun pass nothing (no shadowing by other waves)."""
-    x, wgt = np.polynomial.hermite_e.hermegauss(nodes)  # weight exp(-x^2 / 2)
-    wgt = wgt / wgt.sum()
-    xa, xb = (v.ravel() for v in np.meshgrid(x, x, indexing="ij"))
-    wab = np.outer(wgt, wgt).ravel()
-    vxx, vzz = (max(float(v), 0.0) for v in slope_cov[:2])
-    cxz = float(slope_cov[2])
-    l00 = math.sqrt(vxx)
-    l10 = cxz / l00 if l00 > 0.0 else 0.0
-    l11 = math.sqrt(max(vzz - l10 * l10, 0.0))
-    sx, sz = l00 * xa, l10 * xa + l11 * xb
-    m = np.stack([-sx, np.ones_like(sx), -sz], axis=-1)
-    m /= np.linalg.norm(m, axis=-1, keepdims=True)
-    l = np.asarray(sun_dir, dtype=np.float64)
-    cos_i = m @ l
-    f = brdf.fresnel_dielectric_np(np.clip(cos_i, 0.0, 1.0), np.full_like(cos_i, ior))
-    # Snell about m: wt = -l / n + (cos_i / n - cos_t) m.
-    cos_t = np.sqrt(np.maximum(1.0 - (1.0 - cos_i**2) / ior**2, 0.0))
-    wt = -l[None, :] / ior + (cos_i / ior - cos_t)[:, None] * m
-    wt /= np.linalg.norm(wt, axis=-1, keepdims=True)
-    ok = (cos_i > 0.0) & (wt[:, 1] < -1e-3)
-    flux = np.where(ok, wab * cos_i * (1.0 - f) / m[:, 1], 0.0)
-    e_b = flux / np.maximum(-wt[:, 1], 1e-3)
-    return wt[ok], e_b[ok, None] * np.asarray(sun_irradiance, dtype=np.float64)[None, :]
-
-
-def water_single_table(light_dirs, light, b_w, b_p, g, k: float, sun_dir) -> np.ndarray:
-    """(WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS, 3) single scattering just below the
-    surface of light arriving along ``light_dirs`` (N, 3) with radiance x solid angle (or
-    beam irradiance) ``light`` (N, 3): J(w) = sum [b_w p_w + b_p p_HG](w_i . w) light_i
-    [E0/(m sr)] toward the light direction w on the grid (its angle from the zenith uniform
-    in [0, pi], azimuth
-    from the refracted sun's propagation uniform in [0, pi]); p_w = 3 (1 + k cos^2) /
-    (4 pi (3 + k)) (Morel 1974), p_HG of asymmetry g per channel."""
-    s = np.asarray(sun_dir, dtype=np.float64)
-    sh = np.array([-s[0], -s[2]])
-    sh = sh / np.linalg.norm(sh) if np.linalg.norm(sh) > 1e-9 else np.array([1.0, 0.0])
-    theta = np.linspace(0.0, math.pi, WATER_TABLE_ZENITHS)
-    phi = np.linspace(0.0, math.pi, WATER_TABLE_AZIMUTHS)
-    theta, phi = np.meshgrid(theta, phi, indexing="ij")
-    wy, hr = np.cos(theta), np.sin(theta)
-    cx = np.cos(phi) * sh[0] - np.sin(phi) * sh[1]
-    cz = np.cos(phi) * sh[1] + np.sin(phi) * sh[0]
-    w = np.stack([hr * cx, wy, hr * cz], axis=-1).reshape(-1, 3)
-    cos_psi = np.clip(w @ np.asarray(light_dirs, dtype=np.float64).T, -1.0, 1.0)
-    p_w = 3.0 * (1.0 + k * cos_psi**2) / (4.0 * math.pi * (3.0 + k))
-    out = np.empty((w.shape[0], 3))
-    for ch in range(3):
-        gc = float(g[ch])
-        p_hg = (1.0 - gc * gc) / (4.0 * math.pi * (1.0 + gc * gc - 2.0 * gc * cos_psi) ** 1.5)
-        out[:, ch] = (float(b_w[ch]) * p_w + float(b_p[ch]) * p_hg) @ light[:, ch]
-    return out.reshape(WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS, 3)
 
 
 def _height_sigma(ocean) -> float:
@@ -1402,57 +1302,25 @@ class Renderer:
 
     @functools.cached_property
     def _water_column(self):
-        """(b_w, b_p [1/m], k, the multiple-scattering sources of the sun and the sky
-        [1/(m sr)]) of `water_radiance`: the isotropic source J exp(-c' z / mu) whose
-        upwelling light J mu / (c' (mu + mu_v)) is the calibrated body's (n^2 `_body`:
-        rrs gain (mu + 1) / (mu + mu_v) per unit E_0, i.e. J = rrs gain (mu + 1) c' / mu),
-        less, for the sun, its single scattering toward the zenith (which `water_radiance`
-        adds with the phase functions), b p(psi = pi - theta_s) / mu_s; per unit E_0 (the
-        sun's horizontal irradiance under water) and the sky's E_sky above (times its
-        hemispherical 1 - F)."""
+        """(the water as `water_light` solves it, its extinction c'' [1/m], the particles'
+        scattering into their truncated forward peak f b_p [1/m])."""
         from oceanwarp.render import optics
 
         w = self.cfg.water
-        medium = optics.water_medium(w)
-        (_f, _a, attenuation, _rrs, mu_s, mu_k, sun_gain, sky_gain, *_rest) = self._optics
-        b = np.asarray(medium.scattering, dtype=np.float64)
-        f = np.asarray(medium.molecular_fraction, dtype=np.float64)
-        g = np.asarray(medium.particle_g, dtype=np.float64)
-        k = float(medium.molecular_anisotropy)
-        b_w, b_p = f * b, (1.0 - f) * b
-        peak, g_peak = g * g * b_p, g
-        # delta-Eddington scaling of the particles' lobe (Joseph, Wiscombe and Weinman
-        # 1976): the fraction g^2 scattered into the forward peak goes on with the light.
-        trunc = g * g
-        b_p = b_p * (1.0 - trunc)
-        g = np.where(trunc < 1.0, (g - trunc) / np.maximum(1.0 - trunc, 1e-12), 0.0)
-        rrs = np.asarray(medium.body_rrs, dtype=np.float64)
-        c = np.asarray(attenuation, dtype=np.float64)
-        ce = np.asarray(medium.absorption, dtype=np.float64) + b_w + b_p
-        sun_dir = np.asarray(self.env.sun_dir, dtype=np.float64)
-        sky_dirs, sky_light = sky_light_in_water(self.env.radiance_np, float(w.ior))
-        sky_table = water_single_table(sky_dirs, sky_light, b_w, b_p, g, k, sun_dir)
-        e_sky = np.maximum(np.asarray(self.env.sky_irradiance, dtype=np.float64), 1e-30)
-        # This sky's light under water arrives at its own mean cosine (a low sun's bright
-        # horizon comes in near the critical angle): the body's gain and path-length
-        # factor at that cosine.
-        flux = (sky_light @ np.array([0.2126, 0.7152, 0.0722])) * -sky_dirs[:, 1]
-        mu_k = float(np.sum(flux * -sky_dirs[:, 1]) / max(np.sum(flux), 1e-30))
-        sky_gain = optics.body_gain(medium, mu_k)
-        # The body toward the zenith (mu_v = 1) per unit source, less single scattering's.
-        body_sky = (1.0 - _fresnel_albedo(float(w.ior))) * rrs * np.asarray(sky_gain)
-        ss_sky = sky_table[0, 0] / e_sky * mu_k / (ce * (mu_k + 1.0))
-        ms_sky = np.maximum(body_sky - ss_sky, 0.0) * c * (mu_k + 1.0) / mu_k
-        glow = [water_peak_table(sky_dirs, sky_light, g_peak**order, sun_dir)
-                for order in (1, 3)]
-        return (b_w, b_p, g, k, rrs * np.asarray(sun_gain), ms_sky, sky_table, ce, peak,
-                g_peak, mu_k, glow)
+        m = optics.water_medium(w)
+        b = np.asarray(m.scattering, dtype=np.float64)
+        f = np.asarray(m.molecular_fraction, dtype=np.float64)
+        medium = water_light.Medium(np.asarray(m.absorption, dtype=np.float64), f * b,
+                                    (1.0 - f) * b, np.asarray(m.particle_g, dtype=np.float64),
+                                    float(m.molecular_anisotropy))
+        return medium, medium.scaled()[0], medium.peak() * medium.particles
 
     def _water_sun(self, frame: OceanFrame):
-        """(the sun's single-scattering table, its multiple-scattering source per unit E_0)
-        for the sea's total slope covariance (the frame's at its smallest k, plus
-        ``water.roughness``), cached on it: the sun refracted by every slope of the sea
-        (`sun_light_in_water`)."""
+        """(the light field `water_light.solve` of the sun and the sky, the glow tables of
+        orders 1 and 3 of the sun and of the sky, the irradiance-weighted mean cosine of
+        the sky's light under water) for the sea's total slope covariance (the frame's at
+        its smallest k, plus ``water.roughness``), cached on it: the sun and the sky
+        refracted by every slope of the sea (`water_light.sun_in_water`, `sky_in_water`)."""
         rows = [r for r in frame.unresolved_slope_covariance or () if r[0] > 0]
         if rows:
             cov = np.array(min(rows)[1:], dtype=np.float64)
@@ -1466,21 +1334,26 @@ class Renderer:
         cached = getattr(self, "_water_sun_cache", None)
         if cached is not None and cached[0] == key:
             return cached[1]
-        b_w, b_p, g, k, body_sun, _ms_sky, _sky, ce, _peak, g_peak, _mu_k, _glow = (
-            self._water_column)
+        medium = self._water_column[0]
+        ior = float(self.cfg.water.ior)
         sun_dir = np.asarray(self.env.sun_dir, dtype=np.float64)
         sun = np.asarray(self.sky.sun_color, dtype=np.float64)
-        dirs, e_b = sun_light_in_water(sun_dir, sun, float(self.cfg.water.ior), cov)
-        table = water_single_table(dirs, e_b, b_w, b_p, g, k, sun_dir)
-        glow = [water_peak_table(dirs, e_b, g_peak**order, sun_dir) for order in (1, 3)]
-        e_0 = sun * max(sun_dir[1], 0.0) * (1.0 - self._optics[0])
-        mu_s = max(float(self._optics[4]), 1.0e-3)
-        c = np.asarray(self._optics[2], dtype=np.float64)
-        ss_sun = table[0, 0] / np.maximum(e_0, 1e-30) * mu_s / (ce * (mu_s + 1.0))
-        ms_sun = np.where(e_0 > 0.0, np.maximum(body_sun - ss_sun, 0.0), 0.0) * (
-            c * (mu_s + 1.0) / mu_s)
-        self._water_sun_cache = (key, (table, ms_sun, glow))
-        return table, ms_sun, glow
+        dirs, e_b = water_light.merge_beams(*water_light.sun_in_water(sun_dir, sun, ior, cov),
+                                            water_light.SUN_CELL_DEG)
+        sky_dirs, sky_light = water_light.sky_in_water(self.env.radiance_np, ior, cov)
+        field = water_light.solve(medium, ior, (np.concatenate([dirs, sky_dirs]),
+                                                np.concatenate([e_b, sky_light])),
+                                  sun_dir, WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS)
+        glow = [[water_light.peak_table(d, e, medium.g, order, sun_dir, WATER_TABLE_ZENITHS,
+                                        WATER_TABLE_AZIMUTHS) for order in (1, 3)]
+                for d, e in ((dirs, e_b), (sky_dirs, sky_light))]
+        # The sky's light under water arrives at its own mean cosine (a low sun's bright
+        # horizon comes in near the critical angle): the path length of its glow.
+        flux = (sky_light @ np.array([0.2126, 0.7152, 0.0722])) * -sky_dirs[:, 1]
+        mu_k = float(np.sum(flux * -sky_dirs[:, 1]) / max(np.sum(flux), 1e-30))
+        out = (field, glow[0], glow[1], mu_k)
+        self._water_sun_cache = (key, out)
+        return out
 
     @functools.cached_property
     def _inside_fresnel(self):
@@ -1493,18 +1366,23 @@ class Renderer:
         return wp.zeros((2, 2), dtype=float, device=self.device)
 
     def _water_tables(self, frame: OceanFrame):
-        """(the sun's multiple-scattering source, the device tables of `water_radiance` and
-        `water_glow`: sun and sky single scattering, sun and sky glow of orders 1 and 3),
-        uploaded once per sea (`_water_sun`'s key)."""
-        table, ms_sun, sun_glow = self._water_sun(frame)
+        """The device tables of `water_radiance` and `water_glow` (the light field; sun and
+        sky glow of orders 1 and 3), uploaded once per sea (`_water_sun`'s key)."""
+        field, sun_glow, sky_glow, _mu_k = self._water_sun(frame)
         cached = getattr(self, "_water_tables_cache", None)
-        if cached is not None and cached[0] is table:
-            return ms_sun, cached[1]
-        sky_single, sky_glow = self._water_column[6], self._water_column[11]
-        arrays = tuple(wp.array(x.astype(np.float32), dtype=wp.vec3, device=self.device)
-                       for x in (table, sky_single, *sun_glow, *sky_glow))
-        self._water_tables_cache = (table, arrays)
-        return ms_sun, arrays
+        if cached is not None and cached[0] is field:
+            return cached[1]
+        rows = np.ascontiguousarray(np.moveaxis(field, -1, 0).reshape(-1, field.shape[2]))
+        arrays = (wp.array(rows.astype(np.float32), dtype=float, device=self.device),
+                  *(wp.array(x.astype(np.float32), dtype=wp.vec3, device=self.device)
+                    for x in (*sun_glow, *sky_glow)))
+        self._water_tables_cache = (field, arrays)
+        return arrays
+
+    @functools.cached_property
+    def _no_water_field(self):
+        """A placeholder `ShadeParams.water_field` when the eye is above water."""
+        return wp.zeros((2, 2), dtype=float, device=self.device)
 
     def _shade_params(self, frame: OceanFrame, side: float, table_info) -> ShadeParams:
         cfg = self.cfg
@@ -1525,17 +1403,15 @@ class Renderer:
         sh.body_molecular = wp.vec3(*molecular.astype(np.float32))
         sh.body_particle = wp.vec3(*particle.astype(np.float32))
         sh.body_particle_g = wp.vec3(*g.astype(np.float32))
-        if side < 0.0:  # the in-water light's tables (seconds on the host) when needed
-            (_b_w, _b_p, _g, _k, _body_sun, ms_sky, _sky, ce, peak, _g_peak,
-             sh.water_mu_sky, _sky_glow) = self._water_column
+        if side < 0.0:  # the in-water light's tables (a second on the host) when needed
+            _medium, ce, peak = self._water_column
+            sh.water_mu_sky = self._water_sun(frame)[3]
             sh.water_extinction = wp.vec3(*ce.astype(np.float32))
             sh.water_peak = wp.vec3(*peak.astype(np.float32))
-            ms_sun, tables = self._water_tables(frame)
-            sh.water_ms_sun = wp.vec3(*ms_sun.astype(np.float32))
-            sh.water_ms_sky = wp.vec3(*ms_sky.astype(np.float32))
+            tables = self._water_tables(frame)
         else:
-            tables = (self._no_water_table,) * 6
-        (sh.water_sun_single, sh.water_sky_single, sh.water_sun_glow1, sh.water_sun_glow3,
+            tables = (self._no_water_field, *(self._no_water_table,) * 4)
+        (sh.water_field, sh.water_sun_glow1, sh.water_sun_glow3,
          sh.water_sky_glow1, sh.water_sky_glow3) = tables
         sh.body_sun_gain = wp.vec3(*np.asarray(sun_gain, dtype=np.float32))
         sh.body_sky_gain = wp.vec3(*np.asarray(sky_gain, dtype=np.float32))
