@@ -92,8 +92,8 @@ BORDERLINE = {
     ("window_clear", "ring"): "0.905 [0.905]",
 }
 """Regions measured at the 10 % edge."""
-NEAR_SURFACE_GAP = """Diagnosis (the light field of `water_light`; 256 reference paths, seed 7, sun on
-less sun off for the sun's part, sun.intensity 0 for the sky's).
+NEAR_SURFACE_GAP = """Diagnosis (the light field of `water_light`; 256 reference paths, seed 7, sun
+on less sun off for the sun's part, sun.intensity 0 for the sky's).
 - A level sea (no waves, no roughness), 3 m down, sun 10 degrees: ring / level / down / sun
   region 0.92 / 0.91 / 0.97 / 0.95 (Chl 1); by light, the sky's 0.89-0.97 and the sun's
   0.89-0.98. The plane-parallel solve is the medium's transport (its irradiance

@@ -208,3 +208,31 @@ def test_the_renderer_reads_the_solved_field():
     _tr, path = water_view_below_np(r, frame, -z, d, t)
     want2 = want - np.exp(-ce * t) * table[k2][rows].reshape(-1, 3)[:, 1]
     np.testing.assert_allclose(path[:, 1], want2, rtol=1e-4, atol=1e-7 * want.max())
+
+
+def test_the_solved_field_is_kept_between_renderers(tmp_path, monkeypatch):
+    """The solve is kept in the table cache (`table_cache`, "water-light"): a second
+    renderer of the same config reads it back instead of solving, and renders the same
+    frame bit for bit."""
+    import warp as wp
+
+    from oceanwarp.ocean.simulate import OceanSimulation
+    from oceanwarp.util import table_cache
+
+    cfg = oceanwarp.load_config(UNDER, ["render.width=16", "render.height=9"])
+    frame = OceanSimulation(cfg).frame(0.0)
+    Renderer(cfg).render(frame, 0.0)  # its kernels loaded from the usual cache first
+    monkeypatch.setattr(wp.config, "kernel_cache_dir", str(tmp_path))
+    calls = []
+    solve = water_light.solve
+
+    def spy(*a, **k):
+        calls.append(1)
+        return solve(*a, **k)
+
+    monkeypatch.setattr(water_light, "solve", spy)
+    first = Renderer(cfg).render(frame, 0.0)
+    second = Renderer(cfg).render(frame, 0.0)
+    assert len(calls) == 1
+    assert list((tmp_path / table_cache.FOLDER).glob("water-light-*.npz"))
+    np.testing.assert_array_equal(first, second)

@@ -568,7 +568,7 @@ def _field_channel(sh: ShadeParams, ch: int, tau: float, c: wp.vec4):
     k = int(kf)
     fk = kf - float(k)
     tab = sh.water_field
-    ne = tab.shape[0] / (3 * FIELD_NODES)
+    ne = tab.shape[0] // (3 * FIELD_NODES)
     i = int(c[0])
     j = int(c[1])
     fx = c[2]
@@ -1338,20 +1338,31 @@ class Renderer:
         ior = float(self.cfg.water.ior)
         sun_dir = np.asarray(self.env.sun_dir, dtype=np.float64)
         sun = np.asarray(self.sky.sun_color, dtype=np.float64)
-        dirs, e_b = water_light.merge_beams(*water_light.sun_in_water(sun_dir, sun, ior, cov),
-                                            water_light.SUN_CELL_DEG)
-        sky_dirs, sky_light = water_light.sky_in_water(self.env.radiance_np, ior, cov)
-        field = water_light.solve(medium, ior, (np.concatenate([dirs, sky_dirs]),
-                                                np.concatenate([e_b, sky_light])),
-                                  sun_dir, WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS)
-        glow = [[water_light.peak_table(d, e, medium.g, order, sun_dir, WATER_TABLE_ZENITHS,
-                                        WATER_TABLE_AZIMUTHS) for order in (1, 3)]
-                for d, e in ((dirs, e_b), (sky_dirs, sky_light))]
-        # The sky's light under water arrives at its own mean cosine (a low sun's bright
-        # horizon comes in near the critical angle): the path length of its glow.
-        flux = (sky_light @ np.array([0.2126, 0.7152, 0.0722])) * -sky_dirs[:, 1]
-        mu_k = float(np.sum(flux * -sky_dirs[:, 1]) / max(np.sum(flux), 1e-30))
-        out = (field, glow[0], glow[1], mu_k)
+
+        def compute() -> dict[str, np.ndarray]:
+            dirs, e_b = water_light.merge_beams(
+                *water_light.sun_in_water(sun_dir, sun, ior, cov), water_light.SUN_CELL_DEG)
+            sky_dirs, sky_light = water_light.sky_in_water(self.env.radiance_np, ior, cov)
+            out = {"field": water_light.solve(
+                medium, ior, (np.concatenate([dirs, sky_dirs]), np.concatenate([e_b, sky_light])),
+                sun_dir, WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS)}
+            for kind, d, e in (("sun", dirs, e_b), ("sky", sky_dirs, sky_light)):
+                for order in (1, 3):
+                    out[f"{kind}_glow{order}"] = water_light.peak_table(
+                        d, e, medium.g, order, sun_dir, WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS)
+            # The sky's light under water arrives at its own mean cosine (a low sun's bright
+            # horizon comes in near the critical angle): the path length of its glow.
+            flux = (sky_light @ np.array([0.2126, 0.7152, 0.0722])) * -sky_dirs[:, 1]
+            out["mu_sky"] = np.array(np.sum(flux * -sky_dirs[:, 1]) / max(np.sum(flux), 1e-30))
+            return out
+
+        # Kept between processes (`table_cache`): 1.6 s of an under-water start-up otherwise.
+        stored = (repr(self.cfg.water.model_dump(mode="json")), tuple(sun_dir), tuple(sun),
+                  key, self._lobe_digest, table_cache.package_digest(),
+                  table_cache.device_key(self.device))
+        t = table_cache.kept("water-light", stored, compute)
+        out = (t["field"], [t["sun_glow1"], t["sun_glow3"]], [t["sky_glow1"], t["sky_glow3"]],
+               float(t["mu_sky"]))
         self._water_sun_cache = (key, out)
         return out
 
