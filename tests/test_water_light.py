@@ -236,3 +236,41 @@ def test_the_solved_field_is_kept_between_renderers(tmp_path, monkeypatch):
     assert len(calls) == 1
     assert list((tmp_path / table_cache.FOLDER).glob("water-light-*.npz"))
     np.testing.assert_array_equal(first, second)
+
+
+BED_CASES = {
+    # name: (ocean.depth [m], chlorophyll [mg/m^3], seabed albedo)
+    "clear_6m": (6.0, 0.05, 0.3),
+    "chl1_6m": (6.0, 1.0, 0.3),
+    "clear_12m_bright": (12.0, 0.05, 0.5),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BED_CASES))
+def test_the_seabed_seen_from_under_water_agrees_with_the_reference(name):
+    """A seabed seen from 3 m down, looking 27 degrees down (96 x 54, 4 samples; the
+    region of rays 11.5 degrees or more down, all of which reach the bed): the fast path's
+    mean luminance against the reference integrator's (64 paths, seed 3) within 15 %.
+    The solve carries the bed (`water_light.solve`'s ``depth``: each order's downwelling
+    light returned by the Lambertian bed as the next order's), and the view ray sees the
+    bed through the water, lit by the solved downwelling irradiance. Measured 0.88 /
+    0.91 / 1.00 (clear 6 m / Chl 1 6 m / clear 12 m, albedo 0.5; 0.86 / 0.91 / 0.99
+    against 128 paths, seed 7). With the deep sea's field (no bed in the solve) it read
+    0.78 / 0.59 / 0.76 (128 paths), and before this the view showed no bed at all."""
+    from oceanwarp.ocean.simulate import OceanSimulation
+    from oceanwarp.render import camera
+
+    depth, chl, albedo = BED_CASES[name]
+    over = ["render.width=96", "render.height=54", "sky.aerial_perspective=false",
+            "ocean.foam.coverage=0.0", "render.samples=4", "camera.position=[0.0, -3.0, 0.0]",
+            "camera.look_at=[0.0, -8.0, -10.0]", "camera.fov=60.0", f"ocean.depth={depth}",
+            f"water.chlorophyll={chl}", f"water.seabed_albedo=[{albedo}, {albedo}, {albedo}]"]
+    cfg = oceanwarp.load_config(UNDER, over)
+    frame = OceanSimulation(cfg).frame(0.0)
+    fast = Renderer(cfg).render(frame, 0.0).astype(np.float64)
+    ref = reference.render_reference(cfg, frame, 0.0, spp=64, seed=3).astype(np.float64)
+    d, _ = camera.ray_directions(cfg.camera, cfg.render.model_copy(update={"samples": 1}))
+    bed = d[..., 1] < -0.2
+    lum = np.array([0.2126, 0.7152, 0.0722])
+    ratio = float(fast[bed].mean(axis=0) @ lum) / float(ref[bed].mean(axis=0) @ lum)
+    assert ratio == pytest.approx(1.0, abs=0.15), ratio

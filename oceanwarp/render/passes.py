@@ -81,6 +81,7 @@ from oceanwarp.render.renderer import (
     sky_view,
     water_below_terms,
     water_view_below,
+    water_view_miss,
 )
 from oceanwarp.schema import Config, RenderPass
 
@@ -371,7 +372,7 @@ def pass_kernel(
         if sh.side > 0.0:
             c_sky = sky_view(sky_table, sp_sky, sh.cos_sun_radius, d)
         else:
-            _trn, c_fog = water_view_below(sh, o[1], d, -1.0)
+            c_fog = water_view_miss(sh, o[1], d)
     elif sh.side > 0.0:
         kind = int(KIND_WATER)
         c_spec, c_refl, c_trans, c_foam, coverage, n = water_terms(

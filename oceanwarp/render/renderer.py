@@ -216,9 +216,9 @@ WATER_TABLE_AZIMUTHS = 33
 """Columns, uniform in the azimuth from the refracted sun's over [0, pi]."""
 FIELD_NODES = wp.constant(water_light.TAU_NODES)
 """Depth nodes per channel of `ShadeParams.water_field`."""
-FIELD_TAU_SCALE = wp.constant((water_light.TAU_GROWTH - 1.0) / water_light.TAU_FIRST)
 FIELD_INV_LOG_GROWTH = wp.constant(1.0 / math.log(water_light.TAU_GROWTH))
-"""The node of optical depth tau: log(1 + tau FIELD_TAU_SCALE) FIELD_INV_LOG_GROWTH."""
+"""The node of optical depth tau: log(1 + tau s) FIELD_INV_LOG_GROWTH, s the channel's
+`ShadeParams.water_tau_scale`."""
 WINDOW_EDGE_Y = wp.constant(0.01)
 """Elevation (sine) of the sky direction read through facets at the edge of Snell's
 window, where the mean facet's refraction grazes or fails [1]."""
@@ -307,6 +307,12 @@ class ShadeParams:
     """The scattered light field under water L_s(tau, w) [E0/sr] (`water_light.solve`):
     rows (channel, depth node, zenith), columns the azimuth; each channel on its own
     optical-depth nodes `water_light.tau_grid` (tau = c'' z)."""
+    water_tau_scale: wp.vec3
+    """(TAU_GROWTH - 1) / (TAU_FIRST x the channel's stretch, `water_light.channel_grid`):
+    where optical depths fall on each channel's nodes [1]."""
+    water_irradiance: wp.array2d(dtype=float)
+    """Downwelling irradiance E_d [E0] per channel (rows) at the same nodes (columns):
+    the light a seabed receives (`water_light.downwelling_irradiance`)."""
     scatter: wp.vec3
     k_crest: float
     k_view: float
@@ -562,10 +568,11 @@ def water_radiance(sh: ShadeParams, z: float, w: wp.vec3, t: float):
 def _field_channel(sh: ShadeParams, ch: int, tau: float, c: wp.vec4):
     """One channel of `water_field` at optical depth ``tau`` toward `_table_coord` ``c``:
     linear between the depth nodes, bilinear in the angles; 0 below the last node."""
-    kf = wp.log(1.0 + tau * FIELD_TAU_SCALE) * FIELD_INV_LOG_GROWTH
-    if kf >= float(FIELD_NODES - 1):
+    kf = wp.log(1.0 + tau * sh.water_tau_scale[ch]) * FIELD_INV_LOG_GROWTH
+    if kf > float(FIELD_NODES - 1) + 1.0e-3:  # below the last node (a bed's: on it)
         return 0.0
-    k = int(kf)
+    kf = wp.min(kf, float(FIELD_NODES - 1))
+    k = wp.min(int(kf), FIELD_NODES - 2)
     fk = kf - float(k)
     tab = sh.water_field
     ne = tab.shape[0] // (3 * FIELD_NODES)
@@ -765,6 +772,38 @@ def _seabed(sh: ShadeParams, depth: float):
     sun = sun * (wp.max(sh.sun_dir[1], 0.0) * (1.0 - sh.sun_fresnel))
     sky_in = wp.cw_mul(sh.sky_irradiance, _transmittance(sh.attenuation, depth * 1.4142))
     return wp.cw_mul(sh.seabed_albedo, sun + sky_in * (1.0 - sh.fresnel_albedo)) * (1.0 / wp.pi)
+
+
+@wp.func
+def _bed_light(sh: ShadeParams, depth: float):
+    """Radiance of the Lambertian seabed ``depth`` metres down seen from under water
+    [E0/sr]: albedo / pi times the solved downwelling irradiance there (linear between
+    each channel's nodes, the last where the bed lies below the grid)."""
+    out = wp.vec3(0.0)
+    for ch in range(3):
+        kf = wp.log(1.0 + sh.water_extinction[ch] * depth * sh.water_tau_scale[ch]) * (
+            FIELD_INV_LOG_GROWTH)
+        kf = wp.min(kf, float(FIELD_NODES - 1))
+        k = wp.min(int(kf), FIELD_NODES - 2)
+        a = sh.water_irradiance[ch, k]
+        out[ch] = a + (sh.water_irradiance[ch, k + 1] - a) * (kf - float(k))
+    return wp.cw_mul(sh.seabed_albedo, out) * (1.0 / wp.pi)
+
+
+@wp.func
+def water_view_miss(sh: ShadeParams, eye_y: float, d: wp.vec3):
+    """What a view ray from an eye under water at height ``eye_y`` [m] sees when it meets
+    neither the surface nor an object [E0/sr]: the water's own light along it, and at a
+    finite ``ocean.depth`` the seabed where it looks down, through the water between,
+    lit by the solved field (`_bed_light`; the field itself is the deep sea's: the bed's
+    light scattered back into the water is left out)."""
+    if sh.depth > 0.0 and d[1] < 0.0:
+        t_bed = (-sh.depth - eye_y) / d[1]
+        if t_bed > 0.0:
+            tr, path = water_view_below(sh, eye_y, d, t_bed)
+            return path + wp.cw_mul(tr, _bed_light(sh, sh.depth))
+    _tr, path = water_view_below(sh, eye_y, d, -1.0)
+    return path
 
 
 @wp.func
@@ -990,7 +1029,7 @@ def shade_pixel(
         if sh.side > 0.0:
             color = sky_view(sky_table, sp_sky, sh.cos_sun_radius, d)
         else:
-            _tr, color = water_view_below(sh, o[1], d, -1.0)
+            color = water_view_miss(sh, o[1], d)
     elif sh.side > 0.0:
         color = shade_water(sh, sky_table, data, offsets, table, objects, object_count,
                             o + t * d, hit[1], hit[2], d, t, cam.pixel_angle)
@@ -1318,7 +1357,8 @@ class Renderer:
     def _water_sun(self, frame: OceanFrame):
         """(the light field `water_light.solve` of the sun and the sky, the glow tables of
         orders 1 and 3 of the sun and of the sky, the irradiance-weighted mean cosine of
-        the sky's light under water) for the sea's total slope covariance (the frame's at
+        the sky's light under water, the downwelling irradiance (TAU_NODES, 3)) for the
+        sea's total slope covariance (the frame's at
         its smallest k, plus ``water.roughness``), cached on it: the sun and the sky
         refracted by every slope of the sea (`water_light.sun_in_water`, `sky_in_water`)."""
         rows = [r for r in frame.unresolved_slope_covariance or () if r[0] > 0]
@@ -1338,14 +1378,17 @@ class Renderer:
         ior = float(self.cfg.water.ior)
         sun_dir = np.asarray(self.env.sun_dir, dtype=np.float64)
         sun = np.asarray(self.sky.sun_color, dtype=np.float64)
+        bed = float(self.cfg.ocean.depth)  # the seabed the field is solved over (inf: none)
 
         def compute() -> dict[str, np.ndarray]:
             dirs, e_b = water_light.merge_beams(
                 *water_light.sun_in_water(sun_dir, sun, ior, cov), water_light.SUN_CELL_DEG)
             sky_dirs, sky_light = water_light.sky_in_water(self.env.radiance_np, ior, cov)
-            out = {"field": water_light.solve(
-                medium, ior, (np.concatenate([dirs, sky_dirs]), np.concatenate([e_b, sky_light])),
-                sun_dir, WATER_TABLE_ZENITHS, WATER_TABLE_AZIMUTHS)}
+            beams = (np.concatenate([dirs, sky_dirs]), np.concatenate([e_b, sky_light]))
+            field = water_light.solve(medium, ior, beams, sun_dir, WATER_TABLE_ZENITHS,
+                                      WATER_TABLE_AZIMUTHS, bed, self.cfg.water.seabed_albedo)
+            out = {"field": field,
+                   "irradiance": water_light.downwelling_irradiance(field, beams, medium, bed)}
             for kind, d, e in (("sun", dirs, e_b), ("sky", sky_dirs, sky_light)):
                 for order in (1, 3):
                     out[f"{kind}_glow{order}"] = water_light.peak_table(
@@ -1358,11 +1401,11 @@ class Renderer:
 
         # Kept between processes (`table_cache`): 1.6 s of an under-water start-up otherwise.
         stored = (repr(self.cfg.water.model_dump(mode="json")), tuple(sun_dir), tuple(sun),
-                  key, self._lobe_digest, table_cache.package_digest(),
+                  key, bed, self._lobe_digest, table_cache.package_digest(),
                   table_cache.device_key(self.device))
         t = table_cache.kept("water-light", stored, compute)
         out = (t["field"], [t["sun_glow1"], t["sun_glow3"]], [t["sky_glow1"], t["sky_glow3"]],
-               float(t["mu_sky"]))
+               float(t["mu_sky"]), t["irradiance"])
         self._water_sun_cache = (key, out)
         return out
 
@@ -1379,12 +1422,14 @@ class Renderer:
     def _water_tables(self, frame: OceanFrame):
         """The device tables of `water_radiance` and `water_glow` (the light field; sun and
         sky glow of orders 1 and 3), uploaded once per sea (`_water_sun`'s key)."""
-        field, sun_glow, sky_glow, _mu_k = self._water_sun(frame)
+        field, sun_glow, sky_glow, _mu_k, irradiance = self._water_sun(frame)
         cached = getattr(self, "_water_tables_cache", None)
         if cached is not None and cached[0] is field:
             return cached[1]
         rows = np.ascontiguousarray(np.moveaxis(field, -1, 0).reshape(-1, field.shape[2]))
         arrays = (wp.array(rows.astype(np.float32), dtype=float, device=self.device),
+                  wp.array(np.ascontiguousarray(irradiance.T.astype(np.float32)), dtype=float,
+                           device=self.device),
                   *(wp.array(x.astype(np.float32), dtype=wp.vec3, device=self.device)
                     for x in (*sun_glow, *sky_glow)))
         self._water_tables_cache = (field, arrays)
@@ -1419,10 +1464,13 @@ class Renderer:
             sh.water_mu_sky = self._water_sun(frame)[3]
             sh.water_extinction = wp.vec3(*ce.astype(np.float32))
             sh.water_peak = wp.vec3(*peak.astype(np.float32))
+            stretch = water_light.channel_grid(ce, float(cfg.ocean.depth))
+            sh.water_tau_scale = wp.vec3(*((water_light.TAU_GROWTH - 1.0) / (
+                water_light.TAU_FIRST * stretch)).astype(np.float32))
             tables = self._water_tables(frame)
         else:
-            tables = (self._no_water_field, *(self._no_water_table,) * 4)
-        (sh.water_field, sh.water_sun_glow1, sh.water_sun_glow3,
+            tables = (self._no_water_field, self._no_water_field, *(self._no_water_table,) * 4)
+        (sh.water_field, sh.water_irradiance, sh.water_sun_glow1, sh.water_sun_glow3,
          sh.water_sky_glow1, sh.water_sky_glow3) = tables
         sh.body_sun_gain = wp.vec3(*np.asarray(sun_gain, dtype=np.float32))
         sh.body_sky_gain = wp.vec3(*np.asarray(sky_gain, dtype=np.float32))

@@ -350,11 +350,12 @@ def _fresnel_inside(cos_up, ior):
                                       np.full(np.shape(cos_up), float(ior)))
 
 
-def _transport(s, wy, dtau, surface=None):
+def _transport(s, wy, dtau, surface=None, bottom=None):
     """The radiance (T, M) of the source per optical depth ``s`` (T, M), linear in tau
     between nodes, toward directions of cosine ``wy`` (M,) (up > 0): upward light from
-    the bottom (nothing below), downward light from the surface, where it starts as
-    ``surface(L_up at tau 0)`` (M,) or 0."""
+    the bottom, where it starts as ``bottom`` (a seabed's radiance) or, without one, as
+    the last node's source (the sea goes on below); downward light from the surface,
+    where it starts as ``surface(L_up at tau 0)`` (M,) or 0."""
     nt = s.shape[0]
     nu = np.maximum(np.abs(wy), 1.0e-9)
     x = dtau[:, None] / nu[None, :]  # (T-1, M)
@@ -366,7 +367,7 @@ def _transport(s, wy, dtau, surface=None):
     up = wy > 0.0
     down = ~up
     # Upward light arrives at node k from k + 1 (below); the bottom node sees its source.
-    out[-1, up] = s[-1, up]
+    out[-1, up] = s[-1, up] if bottom is None else bottom
     for k in range(nt - 2, -1, -1):
         out[k, up] = a[k, up] * out[k + 1, up] + w1[k, up] * s[k + 1, up] + w2[k, up] * s[k, up]
     if surface is not None:
@@ -386,8 +387,18 @@ def _mirror_index():
     return ((r + NU_NODES) % (2 * NU_NODES)) * PHI_NODES + p
 
 
+def channel_grid(extinction, depth: float | None) -> np.ndarray:
+    """Each channel's stretch of `tau_grid` (3,): 1 for the deep sea; with a seabed
+    ``depth`` metres down, the grid scaled so that its last node lies on the bed (where
+    c z is less than the grid's depth)."""
+    c = np.asarray(extinction, dtype=np.float64)
+    if depth is None or not math.isfinite(depth) or depth <= 0.0:
+        return np.ones(3)
+    return np.minimum(c * depth / tau_grid()[-1], 1.0)
+
+
 def solve(medium: Medium, ior: float, beams, sun_dir, zeniths: int, azimuths: int,
-          ) -> np.ndarray:
+          depth: float | None = None, albedo=(0.0, 0.0, 0.0)) -> np.ndarray:
     """The scattered radiance L_s [E0/sr] (TAU_NODES, zeniths, azimuths, 3) at each
     channel's optical depths `tau_grid` (depth z = tau / c of the channel, c from
     `Medium.scaled`) toward the renderer's table directions (angle from the zenith of the
@@ -395,14 +406,15 @@ def solve(medium: Medium, ior: float, beams, sun_dir, zeniths: int, azimuths: in
     horizontal propagation uniform in [0, pi]).
 
     ``beams``: (directions (N, 3) of propagation, down; irradiance normal to each (N, 3)
-    [E0]): the sun and the sky as they enter the water."""
+    [E0]): the sun and the sky as they enter the water. ``depth`` [m] (None: endless):
+    a Lambertian seabed of ``albedo`` there, each channel's grid stretched onto it
+    (`channel_grid`; tau_k = stretch x `tau_grid`); the bed sends albedo / pi of the
+    downwelling irradiance back up, each order's feeding the next."""
     dirs = np.asarray(beams[0], dtype=np.float64)
     e_b = np.asarray(beams[1], dtype=np.float64)
     nu_b = np.maximum(-dirs[:, 1], 1.0e-4)
     sun_h = _sun_horizontal(sun_dir)
 
-    tau = tau_grid()
-    dtau = np.diff(tau)
     ny, nphi, nw = _node_grid()
     nodes = _directions(ny, nphi, sun_h)
     mirror_nodes = _mirror_index()
@@ -415,8 +427,10 @@ def solve(medium: Medium, ior: float, beams, sun_dir, zeniths: int, azimuths: in
 
     c, b_w, b_p, cap = medium.scaled()
     f = medium.peak()
+    stretch = channel_grid(c, depth)
+    bed = depth is not None and math.isfinite(depth) and depth > 0.0
+    down_n = np.where(ny < 0.0, -ny * nw, 0.0)  # the nodes' weights of E_d
     out = np.zeros((TAU_NODES, zeniths * azimuths, 3))
-    decay = np.exp(-tau[:, None] / nu_b[None, :])  # (T, N)
     # The node-to-node phase matrix over both mirror azimuths of each source node.
     cos_nn = np.clip(nodes @ nodes.T, -1.0, 1.0)
     # The mirror image of a node about the sun's plane: azimuth -phi.
@@ -428,10 +442,16 @@ def solve(medium: Medium, ior: float, beams, sun_dir, zeniths: int, azimuths: in
     for ch in range(3):
         if c[ch] <= 0.0:
             continue
+        tau = tau_grid() * stretch[ch]
+        dtau = np.diff(tau)
+        decay = np.exp(-tau[:, None] / nu_b[None, :])  # (T, N)
+        # The seabed's radiance up for a downwelling irradiance E there (0 without a bed).
+        rho = float(albedo[ch]) / math.pi if bed and stretch[ch] < 1.0 else 0.0
+        direct_bed = float(decay[-1] @ (e_b[:, ch] * nu_b))  # the beams that reach it
         args = (float(b_w[ch]), float(b_p[ch]), float(medium.g[ch]), float(medium.k),
                 float(f[ch]), float(cap[ch]))
         scat = float(b_w[ch] + b_p[ch])
-        if scat <= 0.0:
+        if scat <= 0.0 and rho == 0.0:
             continue
         # Scattering source per optical depth of the beams, at the nodes and the table.
         src_n = (_phase(np.clip(nodes @ dirs.T, -1.0, 1.0), *args) * e_b[:, ch]) @ decay.T
@@ -446,14 +466,43 @@ def solve(medium: Medium, ior: float, beams, sun_dir, zeniths: int, azimuths: in
             return f_nodes * l0[mirror_nodes]
 
         total = np.zeros_like(s1)
-        order = _transport(s1, ny, dtau, reflect_nodes)
+        order = _transport(s1, ny, dtau, reflect_nodes, rho * direct_bed if rho else None)
         total += order
         for _ in range(MAX_ORDERS):
-            order = _transport(order @ pm.T, ny, dtau, reflect_nodes)
+            # The bed returns this order's downwelling light as the next order's.
+            up = rho * float(order[-1] @ down_n) if rho else None
+            order = _transport(order @ pm.T, ny, dtau, reflect_nodes, up)
             total += order
             if order.max() <= TOLERANCE * max(total.max(), 1e-30):
                 break
         source = src_t.T / c[ch] + total @ pt.T  # (T, table directions)
-        # The table's downward light at the surface: the table's own upwelling, reflected.
-        out[:, :, ch] = _transport(source, ty, dtau, lambda l0: f_table * l0[t_mirror])
+        # The table's downward light at the surface: the table's own upwelling, reflected;
+        # its upward light at the bed: the bed's, of every order's downwelling light.
+        up = rho * (direct_bed + float(total[-1] @ down_n)) if rho else None
+        out[:, :, ch] = _transport(source, ty, dtau, lambda l0: f_table * l0[t_mirror], up)
     return out.reshape(TAU_NODES, zeniths, azimuths, 3)
+
+
+def downwelling_irradiance(table, beams, medium: Medium, depth: float | None = None,
+                           ) -> np.ndarray:
+    """E_d [E0] (TAU_NODES, 3) on the horizontal at each channel's optical depths: the
+    beams that went in, decaying along their paths (exp(-tau / nu_b); the truncated peak
+    goes on with them), plus the scattered field of ``table`` (`solve`) over the downward
+    hemisphere (trapezoid over its angles, both mirror azimuths); ``depth`` as `solve`'s."""
+    table = np.asarray(table, dtype=np.float64)
+    _nt, ne, na, _ = table.shape
+    dirs = np.asarray(beams[0], dtype=np.float64)
+    e_b = np.asarray(beams[1], dtype=np.float64)
+    nu_b = np.maximum(-dirs[:, 1], 1.0e-4)
+    stretch = channel_grid(medium.scaled()[0], depth)
+    direct = np.stack([np.exp(-tau_grid()[:, None] * stretch[ch] / nu_b[None, :])
+                       @ (e_b[:, ch] * nu_b) for ch in range(3)], axis=-1)  # (T, 3)
+    th = np.linspace(0.0, math.pi, ne)
+    ph = np.linspace(0.0, math.pi, na)
+    wth = np.full(ne, th[1] - th[0])
+    wth[[0, -1]] *= 0.5
+    wph = np.full(na, ph[1] - ph[0])
+    wph[[0, -1]] *= 0.5
+    mu = np.cos(th)
+    weight = 2.0 * (wth * np.maximum(-mu, 0.0) * np.sin(th))[:, None] * wph[None, :]
+    return direct + np.einsum("ij,kijc->kc", weight, table)
