@@ -24,7 +24,8 @@ sky + reflection + specular + transmission + foam + objects + fog = beauty:
 - ``fog``: aerial perspective, the air's in-scattered light (every other term is
   multiplied by the air's transmittance, `environment.aerial_lookup`); under
   water, the water's own light along the view ray and the sun's glow
-  (`renderer.water_view_below`; all of what is seen when nothing is hit).
+  (`renderer.water_view_below`), and where nothing is hit all of what is seen: that,
+  and at a finite depth the seabed a ray looking down ends on (`renderer.water_view_miss`).
 
 Every term except ``fog`` is multiplied by the extinction of its path, as the beauty is.
 
