@@ -97,7 +97,7 @@ on less sun off for the sun's part, sun.intensity 0 for the sky's).
 - A level sea (no waves, no roughness), 3 m down, sun 10 degrees: ring / level / down / sun
   region 0.92 / 0.91 / 0.97 / 0.95 (Chl 1); by light, the sky's 0.89-0.97 and the sun's
   0.89-0.98. The plane-parallel solve is the medium's transport (its irradiance
-  reflectance within 2.5 % of the reference's photon Monte Carlo: tests/
+  reflectance within 1.6 % of the reference's photon Monte Carlo: tests/
   test_water_light.py).
 - The same sea with the default's slopes as microfacets only (a flat surface, slope
   variance 0.019 per axis): sky 0.90-0.99, sun 0.91-1.00 in every region; at 0.0095 (the

@@ -58,7 +58,7 @@ def test_irradiance_reflectance_matches_the_reference_monte_carlo(chl, mu0):
     at cos(nadir) mu0, no interface (ior 1): the solve against the reference integrator's
     photon Monte Carlo with the untruncated Henyey-Greenstein phase function
     (`reference.medium_reflectance`, 400k photons, about 0.5 % noise) within 4 %: the
-    truncated peak, which goes on with the light, moves it by about 2 %. (Delta-Eddington's
+    truncated peak, which goes on with the light, moves it by up to 1.6 %. (Delta-Eddington's
     truncation read 1.09-1.52 here: its rest back-scatters 1.6x the particles' b_b.)"""
     medium, cfg = _medium(chl)
     d = np.array([[math.sqrt(1.0 - mu0 * mu0), -mu0, 0.0]])

@@ -17,7 +17,7 @@ and Water, 9.3):
 - The particles' forward peak is truncated at a cone (a delta-M truncation, Wiscombe
   1977, of the "delta-fit" kind, Hu et al. 2000): their Henyey-Greenstein phase
   function is capped at its value CONE_DEG from the forward direction, and the part
-  above the cap (the share f of b_p, 0.73-0.82 for g = 0.95-0.967) goes on with the
+  above the cap (the share f of b_p, 0.52-0.67 for g = 0.95-0.967) goes on with the
   light; the capped rest, every angle beyond the cone exact, scatters in the solve.
   Delta-Eddington's f = g^2 with HG(g / (1 + g)) for the rest was tried first: its rest
   back-scatters 1.6x the particles' b_b, and the solve's irradiance reflectance came out
