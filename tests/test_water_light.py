@@ -35,22 +35,6 @@ def _medium(chl: float) -> tuple[water_light.Medium, object]:
                               np.asarray(m.particle_g), float(m.molecular_anisotropy)), cfg
 
 
-def _fluxes(table):
-    """(E_d, E_u) [E0] (TAU_NODES, 3) of a `solve` table: its radiance integrated over the
-    downward and upward hemispheres (trapezoid over the table's angles)."""
-    th = np.linspace(0.0, math.pi, WATER_TABLE_ZENITHS)
-    ph = np.linspace(0.0, math.pi, WATER_TABLE_AZIMUTHS)
-    wth = np.full(th.size, th[1] - th[0])
-    wth[[0, -1]] *= 0.5
-    wph = np.full(ph.size, ph[1] - ph[0])
-    wph[[0, -1]] *= 0.5
-    mu = np.cos(th)
-    weight = 2.0 * (wth * np.abs(mu) * np.sin(th))[:, None] * wph[None, :]  # both azimuths
-    up = np.einsum("ij,kijc->kc", weight * (mu > 1e-9)[:, None], table)
-    down = np.einsum("ij,kijc->kc", weight * (mu < -1e-9)[:, None], table)
-    return down, up
-
-
 @pytest.mark.parametrize("chl", [0.05, 1.0])
 @pytest.mark.parametrize("mu0", [1.0, 0.6])
 def test_irradiance_reflectance_matches_the_reference_monte_carlo(chl, mu0):
@@ -64,7 +48,7 @@ def test_irradiance_reflectance_matches_the_reference_monte_carlo(chl, mu0):
     d = np.array([[math.sqrt(1.0 - mu0 * mu0), -mu0, 0.0]])
     table = water_light.solve(medium, 1.0, (d, np.ones((1, 3))), -d[0], WATER_TABLE_ZENITHS,
                               WATER_TABLE_AZIMUTHS)
-    _down, up = _fluxes(table)
+    _down, up = water_light.table_fluxes(table)
     got = up[0] / mu0
     want = reference.medium_reflectance(reference.medium_from_config(cfg), mu0=mu0,
                                         photons=400_000)
@@ -84,7 +68,7 @@ def test_a_medium_without_absorption_keeps_the_net_flux():
     d = np.array([[math.sqrt(1.0 - mu0 * mu0), -mu0, 0.0]])
     table = water_light.solve(medium, 1.0, (d, np.ones((1, 3))), -d[0], WATER_TABLE_ZENITHS,
                               WATER_TABLE_AZIMUTHS)
-    down, up = _fluxes(table)
+    down, up = water_light.table_fluxes(table)
     tau = water_light.tau_grid()
     net = down[:, 0] - up[:, 0] + mu0 * np.exp(-tau / mu0)
     sel = tau <= 3.0
@@ -118,8 +102,8 @@ def test_truncated_peak_split_matches_quadrature(g):
 
 
 def test_smith_shadowing_against_the_kernel_and_smiths_identity():
-    """`smith_shadowing` against `brdf.beckmann_aniso_np`'s Lambda (the renderer's kernel)
-    within 1e-5, and Smith's identity: the facets facing light 3 degrees up intercept, with
+    """`smith_shadowing` as 1 / (1 + Lambda) of `brdf.beckmann_aniso_np` (the renderer's
+    kernel) within 1e-5, and Smith's identity: the facets facing light 3 degrees up intercept, with
     G1, l.y of its flux per horizontal area (a 48 x 48 Gauss-Hermite rule of the slopes,
     within 1 %), where without G1 they take 1 + Lambda times that."""
     cov = np.array([0.02, 0.012, 0.003])

@@ -166,20 +166,14 @@ def peak_table(light_dirs, light, g, order: int, sun_dir, zeniths: int, azimuths
 
 def smith_shadowing(l, slope_cov) -> np.ndarray:
     """Smith's G1 = 1 / (1 + Lambda) of light from directions ``l`` (..., 3) (up) over a
-    sea of Gaussian slopes (per-axis covariance (var_xx, var_zz, cov_xz)): Beckmann's
-    Lambda = (exp(-a^2) / (a sqrt(pi)) - erfc(a)) / 2, a = cot(theta) / sqrt(2 var), var
-    the slope variance in l's azimuth (`brdf.beckmann_lambda_aniso`); 0 for l below the
-    horizon."""
+    sea of Gaussian slopes (per-axis covariance (var_xx, var_zz, cov_xz)), Lambda the
+    renderer's anisotropic Beckmann one (`brdf.beckmann_lambda_aniso`, the slope variance
+    in l's azimuth); 0 for l below the horizon."""
+    from oceanwarp.render import brdf
+
     l = np.asarray(l, dtype=np.float64)
-    hl2 = l[..., 0] ** 2 + l[..., 2] ** 2
-    var = np.where(hl2 > 0.0, (l[..., 0] ** 2 * slope_cov[0] + l[..., 2] ** 2 * slope_cov[1]
-                               + 2.0 * l[..., 0] * l[..., 2] * slope_cov[2])
-                   / np.maximum(hl2, 1e-300), 0.0)
-    a = np.where((hl2 > 0.0) & (var > 0.0),
-                 l[..., 1] / np.sqrt(np.maximum(hl2 * 2.0 * var, 1e-300)), np.inf)
-    a = np.minimum(a, 9.0)
-    erfc = np.vectorize(math.erfc, otypes=[float])(a)
-    lam = np.where(a < 9.0, 0.5 * (np.exp(-a * a) / (a * math.sqrt(math.pi)) - erfc), 0.0)
+    _d, lam = brdf.beckmann_aniso_np(l, np.asarray(slope_cov, dtype=np.float64))
+    lam = np.asarray(lam, dtype=np.float64).reshape(l.shape[:-1])
     return np.where(l[..., 1] > 0.0, 1.0 / (1.0 + np.maximum(lam, 0.0)), 0.0)
 
 
@@ -483,20 +477,12 @@ def solve(medium: Medium, ior: float, beams, sun_dir, zeniths: int, azimuths: in
     return out.reshape(TAU_NODES, zeniths, azimuths, 3)
 
 
-def downwelling_irradiance(table, beams, medium: Medium, depth: float | None = None,
-                           ) -> np.ndarray:
-    """E_d [E0] (TAU_NODES, 3) on the horizontal at each channel's optical depths: the
-    beams that went in, decaying along their paths (exp(-tau / nu_b); the truncated peak
-    goes on with them), plus the scattered field of ``table`` (`solve`) over the downward
-    hemisphere (trapezoid over its angles, both mirror azimuths); ``depth`` as `solve`'s."""
+def table_fluxes(table) -> tuple[np.ndarray, np.ndarray]:
+    """(E_d, E_u) [E0] (TAU_NODES, 3) of the scattered field of a `solve` table: its
+    radiance over the downward and the upward hemisphere times the cosine (trapezoid over
+    the table's angles, both mirror azimuths)."""
     table = np.asarray(table, dtype=np.float64)
     _nt, ne, na, _ = table.shape
-    dirs = np.asarray(beams[0], dtype=np.float64)
-    e_b = np.asarray(beams[1], dtype=np.float64)
-    nu_b = np.maximum(-dirs[:, 1], 1.0e-4)
-    stretch = channel_grid(medium.scaled()[0], depth)
-    direct = np.stack([np.exp(-tau_grid()[:, None] * stretch[ch] / nu_b[None, :])
-                       @ (e_b[:, ch] * nu_b) for ch in range(3)], axis=-1)  # (T, 3)
     th = np.linspace(0.0, math.pi, ne)
     ph = np.linspace(0.0, math.pi, na)
     wth = np.full(ne, th[1] - th[0])
@@ -504,5 +490,22 @@ def downwelling_irradiance(table, beams, medium: Medium, depth: float | None = N
     wph = np.full(na, ph[1] - ph[0])
     wph[[0, -1]] *= 0.5
     mu = np.cos(th)
-    weight = 2.0 * (wth * np.maximum(-mu, 0.0) * np.sin(th))[:, None] * wph[None, :]
-    return direct + np.einsum("ij,kijc->kc", weight, table)
+    weight = 2.0 * (wth * np.abs(mu) * np.sin(th))[:, None] * wph[None, :]
+    down = np.einsum("ij,kijc->kc", weight * (mu < -1e-9)[:, None], table)
+    up = np.einsum("ij,kijc->kc", weight * (mu > 1e-9)[:, None], table)
+    return down, up
+
+
+def downwelling_irradiance(table, beams, medium: Medium, depth: float | None = None,
+                           ) -> np.ndarray:
+    """E_d [E0] (TAU_NODES, 3) on the horizontal at each channel's optical depths: the
+    beams that went in, decaying along their paths (exp(-tau / nu_b); the truncated peak
+    goes on with them), plus the scattered field of ``table`` (`solve`) over the downward
+    hemisphere (`table_fluxes`); ``depth`` as `solve`'s."""
+    dirs = np.asarray(beams[0], dtype=np.float64)
+    e_b = np.asarray(beams[1], dtype=np.float64)
+    nu_b = np.maximum(-dirs[:, 1], 1.0e-4)
+    stretch = channel_grid(medium.scaled()[0], depth)
+    direct = np.stack([np.exp(-tau_grid()[:, None] * stretch[ch] / nu_b[None, :])
+                       @ (e_b[:, ch] * nu_b) for ch in range(3)], axis=-1)  # (T, 3)
+    return direct + table_fluxes(table)[0]
