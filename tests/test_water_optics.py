@@ -469,6 +469,26 @@ def test_henyey_greenstein_azimuth_mean_matches_quadrature(g):
     assert sphere == pytest.approx(1.0, rel=1e-3)
 
 
+@pytest.mark.parametrize("mu_s", [0.66, 0.8, 1.0])
+def test_particle_azimuth_structure_table_matches_the_closed_form(mu_s):
+    # The renderer reads HG's azimuth mean from a table linear in mu_v
+    # (`optics.azimuth_mean_table`); the structure p_HG(psi) - <p_HG>_phi it gives, at
+    # random views, against HG and the closed-form mean (itself held to quadrature
+    # above): within 5e-4 of the mean (3.3e-4 measured for g 0.9-0.97).
+    g = np.array([0.9, 0.95, 0.97])
+    mean = optics.azimuth_mean_table(g, mu_s)
+    assert mean.shape == (optics.AZIMUTH_MEAN_NODES, 3)
+    rng = np.random.default_rng(5)
+    mu_v = rng.uniform(0.0, 1.0, 2000)
+    cos_psi = rng.uniform(-1.0, 0.1, 2000)
+    got = optics.particle_azimuth_structure_wp(g, mean, cos_psi, mu_v)
+    for c in range(3):
+        exact_mean = optics.henyey_greenstein_azimuth_mean_wp(g[c], mu_s, mu_v)
+        want = _hg(g[c], cos_psi) - exact_mean
+        err = np.abs(got[:, c] - want) / exact_mean
+        assert err.max() < 5e-4, (c, err.max())
+
+
 @pytest.mark.parametrize("chl", [0.05, pytest.param(1.0, marks=pytest.mark.slow)])
 def test_body_azimuth_structure_against_monte_carlo(chl):
     # `renderer._body`'s azimuth structure (single scattering of both phase functions,

@@ -116,7 +116,7 @@ def invert_displacement(
     return s, gx, gz
 
 
-@wp.func
+@wp.func(inline=True)
 def sample_normal(s: vec8):
     """Unit normal normalize(dP/dz x dP/dx) of a (summed) sample, from its exact tangents."""
     tx = wp.vec3(1.0 + s[F_DXX], s[F_HX], s[F_DXZ])
@@ -132,7 +132,7 @@ JACOBIAN_MIN = wp.constant(0.05)
 """Smallest det A that `world_slope_covariance` inverts, where the surface nearly folds [1]."""
 
 
-@wp.func
+@wp.func(inline=True)
 def world_slope_covariance(s: vec8, cov: wp.vec3):
     """The covariance (var_xx, var_zz, cov_xz) in world x and z of slopes that ride on
     the displaced surface of a (summed) sample ``s``, from their covariance ``cov`` over
@@ -192,7 +192,7 @@ def foam_at(fields: wp.array3d(dtype=vec8), foam: wp.array3d(dtype=float), patch
 # ----------------------------------------------------------------------------- pyramid
 
 
-@wp.func
+@wp.func(inline=True)
 def sample_level(data: wp.array(dtype=vec8), base: int, n: int, patch: float, x: float,
                   z: float):
     i0, i1, j0, j1, au, av = texel_weights(x, z, float(n) / patch, n - 1)

@@ -120,10 +120,13 @@ SQRT_2 = wp.constant(1.4142135623730951)
 HEIGHT_CDF_MIN = wp.constant(1.0e-30)
 """Floor of the height distribution's cumulative value in `smith_height_masking` (the
 deepest trough still raises it to a finite power) [1]."""
-SLOPE_EXPONENT_MAX = wp.constant(80.0)
+SLOPE_EXPONENT_MAX = wp.constant(40.0)
 """Mahalanobis distance squared of a slope beyond which a Gaussian lobe reflects nothing
-[1]: exp(-40) = 4e-18 of its peak, so the glint's Smith and Fresnel terms are skipped
-there (most of a frame)."""
+[1]: exp(-20) = 2e-9 of its peak, and the lobe's mass beyond it is the same 2e-9 (the
+radial law of a 2-D Gaussian), so the glint's Smith and Fresnel terms are skipped there
+(most of a frame). Even a lobe of 1e-5 slope variance per axis, whose peak density is
+1.6e4, is cut at 3e-5 per unit sun irradiance, far below the sky it sits on. From 80
+(exp(-40)) to 40 the 1080p frame's shading took 5 % less time."""
 
 
 @wp.func

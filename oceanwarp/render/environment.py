@@ -141,7 +141,7 @@ def aerial_direction(ap: AerialPerspective, j: int, k: int, ne: int, na: int):
     return wp.vec3(h[0] * wp.cos(el), wp.sin(el), h[2] * wp.cos(el))
 
 
-@wp.func
+@wp.func(inline=True)
 def aerial_lookup(ap: AerialPerspective, d: wp.vec3, t: float):
     """(in-scattered radiance, transmittance) of the air over distance t along d."""
     slices = ap.inscatter.shape[0]
@@ -175,7 +175,7 @@ def aerial_lookup(ap: AerialPerspective, d: wp.vec3, t: float):
     return ins, tr
 
 
-@wp.func
+@wp.func(inline=True)
 def aerial_apply(ap: AerialPerspective, color: wp.vec3, d: wp.vec3, t: float):
     """``color`` seen through t metres of air along d: color T + in-scattering."""
     if ap.enabled == 0:

@@ -175,7 +175,7 @@ def _level_coord(alpha_max: float, alpha: float, levels: int):
     return i0, x - float(i0)
 
 
-@wp.func
+@wp.func(inline=True)
 def albedo_lookup(albedo: wp.array2d(dtype=float), alpha_max: float, mu: float,
                   alpha: float) -> float:
     """Bilinear read of a directional-albedo table [level, j] (`rough_albedo_table`) at
@@ -191,7 +191,7 @@ def albedo_lookup(albedo: wp.array2d(dtype=float), alpha_max: float, mu: float,
     return wp.lerp(a0, a1, fa)
 
 
-@wp.func
+@wp.func(inline=True)
 def rough_albedo(lt: LobeTables, mu: float, alpha: float) -> float:
     """Directional albedo A(mu, alpha) of the rough water surface (bilinear)."""
     return albedo_lookup(lt.albedo, lt.alpha_max, mu, alpha)
@@ -208,7 +208,7 @@ def lobe_direction(j: int, i: int, ne: int, na: int):
     return wp.vec3(c * wp.cos(phi), mu, c * wp.sin(phi))
 
 
-@wp.func
+@wp.func(inline=True)
 def _bilinear_level(sky: wp.array3d(dtype=wp.vec3), level: int, x: float, y: float):
     """Bilinear in (elevation x, periodic azimuth y) of one level."""
     ne = sky.shape[1]
@@ -227,7 +227,7 @@ def _bilinear_level(sky: wp.array3d(dtype=wp.vec3), level: int, x: float, y: flo
     return wp.lerp(a, b, fx)
 
 
-@wp.func
+@wp.func(inline=True)
 def rough_sky(lt: LobeTables, r: wp.vec3, alpha: float):
     """Lobe-mean sky radiance around the reflection direction ``r`` (y >= 0) for a lobe
     of Beckmann roughness ``alpha`` (trilinear in the table)."""
@@ -262,7 +262,7 @@ def view_alpha(n: wp.vec3, v: wp.vec3, slope_cov: wp.vec3) -> float:
     return wp.sqrt(2.0 * wp.max(brdf.slope_variance_along(vs, slope_cov), 0.0))
 
 
-@wp.func
+@wp.func(inline=True)
 def reflected_sky(lt: LobeTables, n: wp.vec3, v: wp.vec3, slope_cov: wp.vec3, eta: float):
     """(reflected sky radiance, directional albedo) of the rough surface of mean normal
     ``n`` seen from ``v`` with slope covariance ``slope_cov``, water of relative IOR
@@ -282,7 +282,7 @@ def reflected_sky(lt: LobeTables, n: wp.vec3, v: wp.vec3, slope_cov: wp.vec3, et
     return env * albedo, albedo
 
 
-@wp.func
+@wp.func(inline=True)
 def glitter(n: wp.vec3, v: wp.vec3, l: wp.vec3, slope_cov: wp.vec3, sun_sigma2: float,
             eta: float) -> float:
     """The sun's glitter per unit sun irradiance: the anisotropic Beckmann reflection

@@ -820,13 +820,17 @@ def henyey_greenstein_azimuth_mean(g: float, mu_s: float, mu_v: float):
 
 
 @wp.func
-def particle_azimuth_structure(g: wp.vec3, cos_psi: float, mu_s: float, mu_v: float):
+def particle_azimuth_structure(g: wp.vec3, cos_psi: float,
+                               mean: wp.array(dtype=wp.vec3), mu_v: float):
     """p_HG(psi) - <p_HG>_phi per channel [1/sr]: the particles' single scattering
-    toward ``cos_psi`` less its mean over the azimuth (`renderer._body`)."""
-    return wp.vec3(
-        henyey_greenstein(g[0], cos_psi) - henyey_greenstein_azimuth_mean(g[0], mu_s, mu_v),
-        henyey_greenstein(g[1], cos_psi) - henyey_greenstein_azimuth_mean(g[1], mu_s, mu_v),
-        henyey_greenstein(g[2], cos_psi) - henyey_greenstein_azimuth_mean(g[2], mu_s, mu_v))
+    toward ``cos_psi`` less its mean over the azimuth (`renderer._body`), the mean read
+    from `azimuth_mean_table`'s ``mean`` (linear in mu_v)."""
+    x = wp.clamp(mu_v, 0.0, 1.0) * float(mean.shape[0] - 1)
+    i = wp.min(int(x), mean.shape[0] - 2)
+    m = wp.lerp(mean[i], mean[i + 1], x - float(i))
+    return wp.vec3(henyey_greenstein(g[0], cos_psi) - m[0],
+                   henyey_greenstein(g[1], cos_psi) - m[1],
+                   henyey_greenstein(g[2], cos_psi) - m[2])
 
 
 @wp.kernel
@@ -840,6 +844,14 @@ def _hg_azimuth_mean_kernel(g: wp.array(dtype=float), mu_s: wp.array(dtype=float
                             mu_v: wp.array(dtype=float), out: wp.array(dtype=float)):
     i = wp.tid()
     out[i] = henyey_greenstein_azimuth_mean(g[i], mu_s[i], mu_v[i])
+
+
+@wp.kernel
+def _azimuth_structure_kernel(g: wp.vec3, mean: wp.array(dtype=wp.vec3),
+                              cos_psi: wp.array(dtype=float), mu_v: wp.array(dtype=float),
+                              out: wp.array(dtype=wp.vec3)):
+    i = wp.tid()
+    out[i] = particle_azimuth_structure(g, cos_psi[i], mean, mu_v[i])
 
 
 def _launch(kernel, arrays, device):
@@ -856,6 +868,37 @@ def _launch(kernel, arrays, device):
 def elliptic_e_wp(m, device=None) -> np.ndarray:
     """`elliptic_e` evaluated by a kernel on ``device``, for arrays of m in [0, 1)."""
     return _launch(_elliptic_e_kernel, (m,), device)
+
+
+AZIMUTH_MEAN_NODES = 65
+"""Nodes of `azimuth_mean_table`, uniform in mu_v on [0, 1]: linear interpolation of
+<p_HG>_phi between them is within 3.3e-4 of the closed form (g 0.9-0.97, mu_s 0.66-1;
+tests/test_water_optics.py). As a table the 1080p frame's shading took 5 % less time
+than with the three closed forms per pixel."""
+
+
+def azimuth_mean_table(g, mu_s: float, device=None) -> np.ndarray:
+    """<p_HG>_phi [1/sr] of each channel's asymmetry ``g`` (3,) for the refracted sun at
+    cosine ``mu_s`` and views up at mu_v = j / (AZIMUTH_MEAN_NODES - 1): (nodes, 3)
+    (`particle_azimuth_structure`'s table, `henyey_greenstein_azimuth_mean`)."""
+    mu_v = np.linspace(0.0, 1.0, AZIMUTH_MEAN_NODES)
+    g = np.asarray(g, dtype=np.float64).reshape(1, -1)
+    return henyey_greenstein_azimuth_mean_wp(g, mu_s, mu_v[:, None], device)
+
+
+def particle_azimuth_structure_wp(g, mean, cos_psi, mu_v, device=None) -> np.ndarray:
+    """`particle_azimuth_structure` evaluated by a kernel on ``device``: per-channel
+    asymmetries ``g`` (3,), an `azimuth_mean_table` ``mean``, and arrays of cos psi and
+    mu_v (broadcast together) -> (..., 3) [1/sr]."""
+    cos_psi, mu_v = np.broadcast_arrays(np.asarray(cos_psi, np.float32),
+                                        np.asarray(mu_v, np.float32))
+    out = wp.empty(cos_psi.size, dtype=wp.vec3, device=device)
+    wp.launch(_azimuth_structure_kernel, dim=cos_psi.size,
+              inputs=[wp.vec3(*np.asarray(g, np.float32)),
+                      wp.array(np.asarray(mean, np.float32), dtype=wp.vec3, device=device),
+                      wp.array(cos_psi.ravel(), dtype=float, device=device),
+                      wp.array(mu_v.ravel(), dtype=float, device=device), out], device=device)
+    return out.numpy().astype(np.float64).reshape(*cos_psi.shape, 3)
 
 
 def henyey_greenstein_azimuth_mean_wp(g, mu_s, mu_v, device=None) -> np.ndarray:

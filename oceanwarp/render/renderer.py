@@ -177,7 +177,11 @@ from oceanwarp.util import parallel, table_cache, warp_runtime
 CPU_FLAGS = warp_runtime.cpu_flags("-march=native -ffp-contract=fast")
 """CPU compiler flags of the shading kernels: host CPU features with LLVM's default
 inlining (Warp's higher thresholds measured about 10 % slower here; see `march`) plus
-fused multiply-adds."""
+fused multiply-adds. The device functions of the above-water path that take `ShadeParams`
+(1.2 kB) or a table struct are forced inline instead (``@wp.func(inline=True)``): Warp
+passes structs by value, and each out-of-line call copied the struct onto the stack;
+inlined, the 1080p frame's shading took 6.5 % less time (min of 6 frames, one thread,
+three alternating runs: 722-726 against 772-778 thread-ms)."""
 wp.set_module_options({"enable_backward": False, "cpu_compiler_flags": CPU_FLAGS})
 
 DAYLIGHT_EXPOSURE_EV = math.log2(sky.SOLAR_ILLUMINANCE_LUX / (1.2 * 2.0**15))
@@ -284,6 +288,9 @@ class ShadeParams:
     single-scattering extinction [1] (`_body`'s azimuth term)."""
     body_particle_g: wp.vec3
     """Henyey-Greenstein asymmetry of the particles per channel [1]."""
+    body_particle_mean: wp.array(dtype=wp.vec3)
+    """HG's mean over the azimuth for the refracted sun, per channel, at views up mu_v
+    (`optics.azimuth_mean_table`) [1/sr]."""
     water_extinction: wp.vec3
     """c'' = a + b_w + (1 - f) b_p per channel [1/m]: the extinction of the medium with the
     particles' forward peak truncated (`water_light`), that the light field and the view
@@ -372,7 +379,7 @@ def sky_view(table: wp.array2d(dtype=wp.vec3), sp_sky: sky.SkyParams, cos_sun: f
     return color
 
 
-@wp.func
+@wp.func(inline=True)
 def _slope_cov_above(sh: ShadeParams, k: float):
     """Slope covariance (var_xx, var_zz, cov_xz) [1] of the waves above wavenumber k, plus
     the isotropic ``water.roughness`` part: the Beckmann lobe of the shading (`lobes`)."""
@@ -388,7 +395,7 @@ def _slope_cov_above(sh: ShadeParams, k: float):
     return cov + wp.lerp(sh.slope_cov[i], sh.slope_cov[i + 1], x - float(i))
 
 
-@wp.func
+@wp.func(inline=True)
 def _sea_blocking(sh: ShadeParams, cov: wp.vec3, n: wp.vec3, v: wp.vec3, h: float):
     """Factor of the reflected sky for the reflected rays that other waves block, from a
     facet of shading normal ``n`` at height ``h`` [m] whose footprint leaves the slope
@@ -440,7 +447,7 @@ def _sea_blocking(sh: ShadeParams, cov: wp.vec3, n: wp.vec3, v: wp.vec3, h: floa
     return factor
 
 
-@wp.func
+@wp.func(inline=True)
 def _filtered_surface(data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32),
                       sh: ShadeParams, x0: float, z0: float, footprint: float):
     """Summed trilinear sample of every cascade at grid point (x0, z0), and the foam.
@@ -484,7 +491,7 @@ def _ipow(x: float, n: int):
     return r
 
 
-@wp.func
+@wp.func(inline=True)
 def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float, w_up: wp.vec3):
     """Upwelling radiance of the optically deep body just below the surface over n^2 (what
     (1 - F) carries out of the water) toward a refracted view ``w_up`` (the light's
@@ -515,7 +522,8 @@ def _body(sh: ShadeParams, e_sun: wp.vec3, sun_cos: float, w_up: wp.vec3):
     mean_cos2 = ms * ms * mv * mv + 0.5 * (1.0 - ms * ms) * (1.0 - mv * mv)
     e_0 = e_sun * (wp.max(sun_cos, 0.0) * (1.0 - sh.sun_fresnel))
     structure = sh.body_molecular * (cos_psi * cos_psi - mean_cos2) + wp.cw_mul(
-        sh.body_particle, particle_azimuth_structure(sh.body_particle_g, cos_psi, ms, mv))
+        sh.body_particle, particle_azimuth_structure(sh.body_particle_g, cos_psi,
+                                                     sh.body_particle_mean, mv))
     azimuth = wp.cw_mul(structure, e_0) * (1.0 / (wp.max(ms + mv, 1.0e-3) * sh.ior * sh.ior))
     return wp.cw_mul(sh.body_rrs, e_d) + azimuth
 
@@ -817,7 +825,7 @@ def foam_radiance(sh: ShadeParams, n: wp.vec3, v: wp.vec3, l: wp.vec3, e: wp.vec
     return wp.cw_mul(foam_lit, e) + wp.cw_mul(foam_sky, sh.sky_irradiance) * (1.0 / wp.pi)
 
 
-@wp.func
+@wp.func(inline=True)
 def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.array(dtype=vec8),
                 offsets: wp.array(dtype=wp.int32), table: wp.array(dtype=float),
                 objects: wp.array(dtype=scene.ObjectParams), object_count: int,
@@ -887,7 +895,7 @@ def shade_water(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3), data: wp.
     return water
 
 
-@wp.func
+@wp.func(inline=False)
 def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
                       data: wp.array(dtype=vec8), offsets: wp.array(dtype=wp.int32),
                       x0: float, z0: float, d: wp.vec3, t: float, pixel_angle: float,
@@ -895,7 +903,11 @@ def water_below_terms(sh: ShadeParams, sky_table: wp.array2d(dtype=wp.vec3),
     """The surface seen from below (camera under water at height ``eye_y``), before the
     water between: (reflection, transmission, foam coverage, the filtered normal toward
     the eye) of `surface_below_terms`, the unresolved slopes above the footprint's cut
-    as in `shade_water`. Shared by the beauty and the passes."""
+    as in `shade_water`. Shared by the beauty and the passes, and never inlined: both
+    then run the same compiled function, so the passes sum to the beauty within float
+    rounding (inlined into the larger beauty kernel, fused multiply-adds were formed
+    differently there: 2.4e-4 apart in a few pixels at Snell's window's edge, where
+    Fresnel is steep)."""
     v = -d
     footprint = sh.normal_filter * t * pixel_angle / wp.sqrt(wp.max(wp.abs(d[1]), GRAZING_MIN))
     s, foam = _filtered_surface(data, offsets, sh, x0, z0, footprint)
@@ -1335,6 +1347,14 @@ class Renderer:
                 sun_w, molecular, particle, np.asarray(medium.particle_g, dtype=np.float64))
 
     @functools.cached_property
+    def _particle_mean(self):
+        """`ShadeParams.body_particle_mean` on the device (fixed per config)."""
+        from oceanwarp.render import optics
+
+        mean = optics.azimuth_mean_table(self._optics[-1], self._optics[4])
+        return wp.array(mean.astype(np.float32), dtype=wp.vec3, device=self.device)
+
+    @functools.cached_property
     def _no_water_table(self):
         """A 2 x 2 zero table for the in-water light's slots when the eye is above water."""
         return wp.zeros((2, 2), dtype=wp.vec3, device=self.device)
@@ -1459,6 +1479,7 @@ class Renderer:
         sh.body_molecular = wp.vec3(*molecular.astype(np.float32))
         sh.body_particle = wp.vec3(*particle.astype(np.float32))
         sh.body_particle_g = wp.vec3(*g.astype(np.float32))
+        sh.body_particle_mean = self._particle_mean
         if side < 0.0:  # the in-water light's tables (a second on the host) when needed
             _medium, ce, peak = self._water_column
             sh.water_mu_sky = self._water_sun(frame)[3]
