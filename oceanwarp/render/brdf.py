@@ -26,6 +26,7 @@ import warp as wp
 
 from oceanwarp.util.elementwise import broadcast_flat as _broadcast
 from oceanwarp.util.elementwise import launch_elementwise as _launch
+from oceanwarp.util.trig import acos_poly
 
 wp.set_module_options({"enable_backward": False})
 
@@ -509,7 +510,7 @@ def _fujii_g(cos_theta: float) -> float:
     c = wp.clamp(cos_theta, 0.0, 1.0)
     s = wp.sqrt(wp.max(1.0 - c * c, 0.0))
     tan_term = s * c * (1.0 + s + s * s) / (1.0 + s)
-    return s * (wp.acos(c) - s * c) + (2.0 / 3.0) * (tan_term - s)
+    return s * (acos_poly(c) - s * c) + (2.0 / 3.0) * (tan_term - s)
 
 
 @wp.func

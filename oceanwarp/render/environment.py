@@ -48,6 +48,7 @@ import warp as wp
 
 from oceanwarp.render import sky
 from oceanwarp.schema import Config
+from oceanwarp.util.trig import acos_poly, asin_poly
 
 wp.set_module_options({"enable_backward": False})
 
@@ -147,14 +148,14 @@ def aerial_lookup(ap: AerialPerspective, d: wp.vec3, t: float):
     slices = ap.inscatter.shape[0]
     ne = ap.inscatter.shape[1]
     na = ap.inscatter.shape[2]
-    el = wp.asin(wp.clamp(d[1], -1.0, 1.0)) / (0.5 * wp.pi)
+    el = asin_poly(d[1]) / (0.5 * wp.pi)
     x = wp.sign(el) * wp.sqrt(wp.abs(el))
     fj = (0.5 * x + 0.5) * float(ne - 1)
     hl = wp.sqrt(d[0] * d[0] + d[2] * d[2])
     c = wp.float32(1.0)
     if hl > 1.0e-6:
         c = wp.clamp((d[0] * ap.sun_h[0] + d[2] * ap.sun_h[2]) / hl, -1.0, 1.0)
-    fk = wp.acos(c) / wp.pi * float(na - 1)
+    fk = acos_poly(c) / wp.pi * float(na - 1)
     u = t / (t + ap.half)
     fs = wp.clamp(u / ap.u_max, 0.0, 1.0) * float(slices - 1)
     s0 = wp.min(int(fs), slices - 2)

@@ -74,6 +74,7 @@ import warp as wp
 
 from oceanwarp.render import brdf
 from oceanwarp.render.environment import sky_lookup
+from oceanwarp.util.trig import atan2_poly
 
 wp.set_module_options({"enable_backward": False})
 
@@ -236,7 +237,7 @@ def rough_sky(lt: LobeTables, r: wp.vec3, alpha: float):
     ne = lt.sky.shape[1]
     na = lt.sky.shape[2]
     x = wp.sqrt(wp.clamp(r[1] / wp.max(wp.length(r), 1.0e-20), 0.0, 1.0)) * float(ne - 1)
-    phi = wp.atan2(r[2], r[0])
+    phi = atan2_poly(r[2], r[0])
     if phi < 0.0:
         phi = phi + 2.0 * wp.pi
     y = wp.clamp(phi * (float(na) / (2.0 * wp.pi)), 0.0, float(na))

@@ -173,6 +173,7 @@ from oceanwarp.render.environment import (  # noqa: F401 (re-exported: passes, t
 from oceanwarp.render.optics import particle_azimuth_structure
 from oceanwarp.schema import Config
 from oceanwarp.util import parallel, table_cache, warp_runtime
+from oceanwarp.util.trig import acos_poly
 
 CPU_FLAGS = warp_runtime.cpu_flags("-march=native -ffp-contract=fast")
 """CPU compiler flags of the shading kernels: host CPU features with LLVM's default
@@ -548,8 +549,8 @@ def _table_coord(sh: ShadeParams, w: wp.vec3):
     cos_phi = wp.float32(1.0)
     if sl > 1.0e-6 and hl > 1.0e-6:
         cos_phi = wp.clamp((w[0] * sx + w[2] * sz) / (sl * hl), -1.0, 1.0)
-    x = wp.acos(wp.clamp(w[1], -1.0, 1.0)) / wp.pi * float(ne - 1)
-    y = wp.acos(cos_phi) / wp.pi * float(na - 1)
+    x = acos_poly(w[1]) / wp.pi * float(ne - 1)
+    y = acos_poly(cos_phi) / wp.pi * float(na - 1)
     i = wp.min(int(x), ne - 2)
     j = wp.min(int(y), na - 2)
     return wp.vec4(float(i), float(j), x - float(i), y - float(j))
