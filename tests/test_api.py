@@ -47,6 +47,30 @@ def test_renderer_render_is_what_the_cli_writes(tmp_path):
     np.testing.assert_array_equal(png[..., :3], ours)
 
 
+def test_render_writes_the_configs_exr_compression(tmp_path):
+    """``render.exr_compression`` reaches the frame's EXR: the file says piz, and its
+    pixels are the default zip file's, bit for bit (both lossless)."""
+    import OpenImageIO as oiio
+
+    from oceanwarp.io import images
+
+    path = ROOT / "configs" / "ci" / "calm.yaml"
+    files = {}
+    for method in ("zip", "piz"):
+        out = tmp_path / method
+        sets = [a for s in SMALL + ["output.exr=true", f"render.exr_compression={method}"]
+                for a in ("--set", s)]
+        assert cli.main(["render", str(path), "-o", str(out), "--frames", "1", "-q", *sets]) == 0
+        (files[method],) = out.glob("*.exr")
+        inp = oiio.ImageInput.open(str(files[method]))
+        try:
+            assert inp.spec().getattribute("compression") == method
+        finally:
+            inp.close()
+    np.testing.assert_array_equal(images.read_image(files["zip"])[0],
+                                  images.read_image(files["piz"])[0])
+
+
 def test_ocean_fields_carry_the_spectrums_energy():
     """`Ocean(cfg).fields(t)`: (cascades, N, N, 8) whose height variance is the discrete
     spectrum's m0 = sum Psi dk^2 (Tessendorf's amplitudes have <|h|^2> = Psi dk^2): the

@@ -28,6 +28,39 @@ def test_exr_round_trip_within_half_precision(tmp_path):
     assert meta["camera"] == (1.0, 2.5, -3.0)  # a float vector (V3f), not text
 
 
+LOSSLESS_EXR = ("none", "rle", "zips", "zip", "piz", "pxr24")
+
+
+@pytest.mark.parametrize("compression", images.EXR_COMPRESSIONS)
+def test_exr_compressions_round_trip_and_say_so(tmp_path, compression):
+    # Every method of render.exr_compression writes a file that says it used it; the
+    # lossless ones give back the half-float pixels exactly, the lossy ones (b44, dwa)
+    # within 5 % of the brightest pixel on a smooth image with noise, like a frame.
+    import OpenImageIO as oiio
+
+    rng = np.random.default_rng(4)
+    y, x = np.mgrid[0:64, 0:96] / 96.0
+    rgb = (np.stack([x, y, 0.5 * (x + y)], -1) * 3.0 + rng.normal(0, 0.02, (64, 96, 3))
+           ).astype(np.float32)
+    p = tmp_path / f"{compression}.exr"
+    images.write_exr(p, rgb, {"frame": 1}, compression=compression)
+    inp = oiio.ImageInput.open(str(p))
+    try:
+        assert inp.spec().getattribute("compression") == compression
+    finally:
+        inp.close()
+    back, meta = images.read_image(p)
+    assert meta["frame"] == 1
+    half = rgb.astype(np.float16).astype(np.float32)
+    if compression in LOSSLESS_EXR:
+        np.testing.assert_array_equal(back, half)
+    else:
+        assert np.abs(back - half).max() < 0.05 * np.abs(half).max()
+        assert not np.array_equal(back, half)  # it is lossy: the test is not vacuous
+    with pytest.raises(ValueError, match="EXR compression must be one of"):
+        images.write_exr(tmp_path / "bad.exr", rgb, compression="dwa")
+
+
 @pytest.mark.parametrize("bits", [8, 16])
 def test_png_round_trip_exact_codes(tmp_path, bits):
     rng = np.random.default_rng(2)

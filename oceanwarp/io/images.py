@@ -326,17 +326,27 @@ def exr_attribute(value):
     return value
 
 
+EXR_COMPRESSIONS = ("none", "rle", "zips", "zip", "piz", "pxr24", "b44", "b44a", "dwaa",
+                    "dwab")
+"""OpenEXR's compression methods that `write_exr` takes (``render.exr_compression``)."""
+
+
 def write_exr(path: str | Path, rgb: np.ndarray, metadata: dict | None = None,
-              layers: dict | None = None) -> None:
+              layers: dict | None = None, compression: str = "zip") -> None:
     """Write scene-linear RGB (H x W x 3, float) as a half-float EXR with metadata, and
-    the named `layers` beside it in the same file (see `exr_layers`).
+    the named `layers` beside it in the same file (see `exr_layers`), compressed by one
+    of `EXR_COMPRESSIONS` (``render.exr_compression``).
 
     `metadata` keys become `oceanwarp:<key>` attributes typed by `exr_attribute`
     (numbers stay numbers); keys in `EXR_STANDARD_ATTRIBUTES` keep their own name.
     """
     rgb = np.asarray(rgb, dtype=np.float32)
     _check_rgb(rgb, path)
-    attrs = {"compression": "zip"}
+    compression = str(compression)
+    if compression not in EXR_COMPRESSIONS:
+        raise ValueError(f"EXR compression must be one of {', '.join(EXR_COMPRESSIONS)}, "
+                         f"got {compression!r}")
+    attrs = {"compression": compression}
     for k, v in (metadata or {}).items():
         name = k if k in EXR_STANDARD_ATTRIBUTES else f"oceanwarp:{k}"
         attrs[name] = exr_attribute(v)

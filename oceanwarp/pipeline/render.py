@@ -38,7 +38,8 @@ def _write_exr(cfg: Config, path: Path, linear, display, meta, passes=None) -> N
     # Light passes in half float like the beauty, data passes (depth, P, ids) in float.
     layers = {name: (PASSES[name].channels, pixels, "half" if PASSES[name].light else "float")
               for name, pixels in (passes or {}).items()}
-    images.write_exr(path, linear, meta, layers=layers)
+    images.write_exr(path, linear, meta, layers=layers,
+                     compression=cfg.render.exr_compression.value)
 
 
 def _write_png(cfg: Config, path: Path, linear, display, meta, passes=None) -> None:

@@ -1,0 +1,3 @@
+render:
+  width: 64
+  exr_compression: dwa
