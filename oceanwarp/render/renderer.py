@@ -1352,7 +1352,9 @@ class Renderer:
         """`ShadeParams.body_particle_mean` on the device (fixed per config)."""
         from oceanwarp.render import optics
 
-        mean = optics.azimuth_mean_table(self._optics[-1], self._optics[4])
+        (_f, _a, _att, _rrs, mu_sun_w, _mu_sky, _gain_sun, _gain_sky, _w, _mol, _part,
+         g) = self._optics
+        mean = optics.azimuth_mean_table(g, mu_sun_w)
         return wp.array(mean.astype(np.float32), dtype=wp.vec3, device=self.device)
 
     @functools.cached_property
