@@ -1024,19 +1024,30 @@ def shade_pixel(
     if sh.horizon != 0:
         cover, sea_at, sky_at = camera.horizon_split_in_pixel(cam, sp, col, row, px, py,
                                                               sh.footprint_px)
+    # The water seen from above is shaded at one place in the code (one inlined copy of
+    # `shade_water`): at the march's hit, or at the far sea of a footprint that straddles
+    # the horizon, (p_w, its grid point, d_w, t_w).
+    above = False
+    split = False
+    p_w = o + t * d
+    gx = hit[1]
+    gz = hit[2]
+    d_w = d
+    t_w = t
+    up = wp.vec3(0.0)
     if oid >= 0 and (status == march.HIT_NONE or oh[0] < t):
         t = oh[0]
         color = shade_object(sh, sky_table, objects, object_count, oid, o + t * d, d)
     elif cover > 0.0 and cover < 1.0 and (sh.horizon == 2 or status != march.HIT_SURFACE):
         solid = False
-        d_sea = camera.primary_ray(cam, sea_at[0], sea_at[1])
-        t_sea, p_sea = horizon_far_sea(sh, o, d_sea)
-        sea = shade_water(sh, sky_table, data, offsets, table, objects, object_count, p_sea,
-                          p_sea[0], p_sea[2], d_sea, t_sea, cam.pixel_angle)
-        sea = _fog(sh, sky_table, sea, d_sea, t_sea)
+        split = True
+        above = True
+        d_w = camera.primary_ray(cam, sea_at[0], sea_at[1])
+        t_w, p_w = horizon_far_sea(sh, o, d_w)
+        gx = p_w[0]
+        gz = p_w[2]
         up = sky_view(sky_table, sp_sky, sh.cos_sun_radius,
                       camera.primary_ray(cam, sky_at[0], sky_at[1]))
-        color = sea * cover + up * (1.0 - cover)
     elif status == march.HIT_NONE:
         solid = False
         if sh.side > 0.0:
@@ -1044,11 +1055,16 @@ def shade_pixel(
         else:
             color = water_view_miss(sh, o[1], d)
     elif sh.side > 0.0:
-        color = shade_water(sh, sky_table, data, offsets, table, objects, object_count,
-                            o + t * d, hit[1], hit[2], d, t, cam.pixel_angle)
+        above = True
     else:
         color = shade_water_below(sh, sky_table, sp_sky, data, offsets, hit[1], hit[2], d, t,
                                   cam.pixel_angle, o[1])
+    if above:
+        color = shade_water(sh, sky_table, data, offsets, table, objects, object_count, p_w,
+                            gx, gz, d_w, t_w, cam.pixel_angle)
+    if split:
+        sea = _fog(sh, sky_table, color, d_w, t_w)
+        color = sea * cover + up * (1.0 - cover)
     if solid:
         if sh.side > 0.0:
             color = _fog(sh, sky_table, color, d, t)
