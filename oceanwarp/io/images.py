@@ -21,6 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from oceanwarp.schema import ExrCompression
 from oceanwarp.util import native_stderr
 
 
@@ -326,9 +327,9 @@ def exr_attribute(value):
     return value
 
 
-EXR_COMPRESSIONS = ("none", "rle", "zips", "zip", "piz", "pxr24", "b44", "b44a", "dwaa",
-                    "dwab")
-"""OpenEXR's compression methods that `write_exr` takes (``render.exr_compression``)."""
+EXR_COMPRESSIONS = tuple(m.value for m in ExrCompression)
+"""OpenEXR's compression methods that `write_exr` takes: those of ``render.exr_compression``
+(`schema.ExrCompression`)."""
 
 
 def write_exr(path: str | Path, rgb: np.ndarray, metadata: dict | None = None,
