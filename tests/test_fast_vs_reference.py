@@ -56,7 +56,7 @@ KNOWN = {
                                      "masking, 1.10 before the lobe was carried by the "
                                      "Jacobian): its direct sun at large footprints, 1.28 "
                                      "of the reference's (GLINT_GAP)",
-    ("storm_low_sun", "foreground"): "1.24 (25 pixels; unchanged by the resolved waves' "
+    ("storm_low_sun", "foreground"): "1.25 (25 pixels; unchanged by the resolved waves' "
                                      "masking, 1.30 before the lobe was carried by the "
                                      "Jacobian): the 2.5-3 sigma skirt of the glint, 99 % "
                                      "reflected hazy-sky aureole; the fast reflection equals "

@@ -64,8 +64,11 @@ CASES = {
     "level_low_chl1": ("configs/ci/underwater.yaml", [*LEVEL, "sun.elevation=10.0", CHL1]),
 }
 REGIONS = ("window", "ring", "level", "down", "sun")
-SPP = 64
-"""Reference paths per pixel in the test."""
+SPP = 128
+"""Reference paths per pixel in the test (about 66 s for the six views on two cores). At 64
+the regions' means over 8 seeds still spread by 1-8 % (0.02-0.16 before the reference's
+aureole lobe and roulette floor, which decided cells at the 10 % edge: see KNOWN's
+history in NEAR_SURFACE_GAP)."""
 EDGE_DEG = 5.0
 """Half-width [deg] of the band about Snell's window's edge left out of window and ring."""
 SUN_DEG = 20.0
@@ -74,22 +77,24 @@ NEAR_SURFACE = ("the light entering beyond Snell's cone is too bright near the s
                 "(NEAR_SURFACE_GAP)")
 DEEP_LEVEL = "the low sun's light seen level is too dim (NEAR_SURFACE_GAP)"
 KNOWN = {
-    # (case, region): fast / reference at SPP paths (seed 3) [against 256 other paths,
-    # seed 7], and why it is not met.
-    ("level_high_chl1", "level"): "0.86 [0.98]: the reference's noise at 64 paths",
-    ("level_low_chl1", "level"): f"0.85 [0.83]: {DEEP_LEVEL}",
-    ("level_low_chl1", "sun"): f"2.28 [2.19]: {NEAR_SURFACE}",
-    ("level_low_clear", "level"): f"0.86 [0.83]: {DEEP_LEVEL}",
-    ("level_low_clear", "down"): f"0.87 [0.92]: {DEEP_LEVEL}",
-    ("level_low_clear", "sun"): f"1.27 [1.24]: {NEAR_SURFACE}",
-    ("window_chl1", "ring"): f"1.27 [1.24]: {NEAR_SURFACE}",
-    ("window_chl1", "level"): "1.52 [1.13; 110 pixels at grazing total reflection]: the "
-                              "reference's noise",
-    ("window_chl1", "sun"): "1.14 [1.15]: the sun's glow through the window",
+    # (case, region): fast / reference at SPP paths (seed 3) [at 256 paths, seed 7; the
+    # mean +- spread of 8 seeds at 64 paths], and why it is not met.
+    ("level_low_chl1", "level"): f"0.84 [0.83; 0.85 +- 0.02]: {DEEP_LEVEL}",
+    ("level_low_chl1", "down"): f"0.80 [0.86; 0.88 +- 0.06]: {DEEP_LEVEL}",
+    ("level_low_chl1", "sun"): f"2.19 [2.16; 2.21 +- 0.11]: {NEAR_SURFACE}",
+    ("level_low_clear", "ring"): f"1.12 [1.12; 1.13 +- 0.02]: {NEAR_SURFACE}",
+    ("level_low_clear", "level"): f"0.86 [0.83; 0.85 +- 0.03]: {DEEP_LEVEL}",
+    ("level_low_clear", "sun"): f"1.30 [1.24; 1.27 +- 0.03]: {NEAR_SURFACE}",
+    ("window_chl1", "ring"): f"1.26 [1.24; 1.24 +- 0.02]: {NEAR_SURFACE}",
+    ("window_chl1", "level"): f"1.14 [1.14; 1.15 +- 0.08; 110 pixels at grazing total "
+                              f"reflection]: {NEAR_SURFACE}",
+    ("window_chl1", "sun"): "1.15 [1.15; 1.15 +- 0.01]: the sun's glow through the window",
+    ("window_clear", "level"): f"1.23 [1.18; 1.22 +- 0.06; 110 pixels]: {NEAR_SURFACE}",
 }
 """Regions that miss #14's 10 % today: strict xfails (a fix makes them fail loudly)."""
 BORDERLINE = {
-    ("window_clear", "ring"): "0.905 [0.905]",
+    ("window_clear", "ring"): "0.91 [0.90; 0.93 +- 0.02]",
+    ("level_low_clear", "down"): "0.93 [0.92; 0.92 +- 0.03]",
 }
 """Regions measured at the 10 % edge."""
 NEAR_SURFACE_GAP = """Diagnosis (the light field of `water_light`; 256 reference paths, seed 7, sun
@@ -118,6 +123,14 @@ on less sun off for the sun's part, sun.intensity 0 for the sky's).
   level 0.67-0.77; Smith's shadowing per facet in the facet's own frame (renormalised),
   no change (2.36); the peak's cone 4 / 15 / 25 degrees instead of 8: sun region 2.14 /
   2.07 / 1.89, level 0.86 / 0.79 / 0.78.
+- The reference's own noise decided several cells at 64 paths until its aureole lobe
+  and roulette floor (`reference.AUREOLE_SHARE`, `reference.RR_MIN`): over 8 seeds the
+  level view's mean under the high sun (Chl 1) spread 0.90-1.03 and read 0.86 at seed 3
+  (a strict xfail, now 0.95-0.97 and a plain test), the low sun's clear ring 1.12 +- 0.06
+  and its Chl 1 down 0.87 +- 0.07 read 1.09 and 0.92 at seed 3 (plain tests that passed,
+  now 1.12 and 0.80-0.86: strict xfails), the window's level 1.20 +- 0.13 read 1.09
+  (now 1.22 +- 0.06: a strict xfail). Three estimators agree on these means (the old
+  one over 8 seeds, roulette off, and the new one), so they are the fast path's gaps.
 - Before the solve (single scattering of a delta-Eddington-scaled medium plus an
   isotropic multiple-scattering source sized to the body above), the low sun's ring /
   level / down read 0.73 / 0.60 / 0.74 (Chl 1) and 0.80 / 0.74 / 0.86 (clear), the flat

@@ -283,6 +283,34 @@ def test_camera_under_water():
     assert up.mean() > 5 * down.mean() > 0.0
 
 
+def test_aureole_lobe_changes_the_noise_not_the_mean():
+    """`scatter_sample`'s lobe about the refracted sun is importance sampling only: on a
+    level sea of microfacets seen level from 3 m down (sun 60 degrees, Chl 1, 32 x 18,
+    8 seeds of 256 paths) the image means with half the directions from the lobe and
+    with none agree within 8 % (three standard errors of their difference: 2.2 % and
+    1.3 % measured; the mixture's pdf left out of the weight gave 150x), and the lobe
+    lowers the spread of the seeds' means."""
+    cfg = oceanwarp.load_config("configs/ci/underwater.yaml", [
+        "ocean.cascades=1", "ocean.resolution=64", "ocean.patch_size=64.0",
+        "water.roughness=0.0", "render.width=32", "render.height=18", "camera.fov=60.0",
+        "camera.position=[0.0, -3.0, 0.0]", "camera.look_at=[0.0, -3.0, -10.0]",
+        "sun.elevation=60.0", "water.chlorophyll=1.0", "sky.aerial_perspective=false"])
+    frame = _flat((0.01, 0.01, 0.0))
+    means = {}
+    for share in (0.0, 0.5):
+        r = ref.ReferenceRenderer(cfg, samples=256, aureole_share=share)
+        runs = []
+        for seed in range(1, 9):
+            r.seed = seed
+            runs.append(float(r.render(frame, 0.0).mean()))
+        means[share] = np.array(runs)
+    a, b = means[0.0].mean(), means[0.5].mean()
+    assert b == pytest.approx(a, rel=0.08), (a, b)
+    assert means[0.5].std() / b < means[0.0].std() / a, means
+    with pytest.raises(ValueError, match="aureole_share"):
+        ref.ReferenceRenderer(cfg, aureole_share=1.0)
+
+
 # ----------------------------------------------------------------------------- pipeline
 
 

@@ -54,7 +54,10 @@ Per path (one per pixel sample; ``render.reference_samples`` of them per pixel):
   at random and weighted by the mean over channels (one-sample spectral MIS); new
   directions from one channel's phase function, weighted by the mean pdf. Paths leave
   through the rough interface (refracted out or totally internally reflected), or meet
-  the Lambertian seabed (``water.seabed_albedo``) at finite ``ocean.depth``.
+  the Lambertian seabed (``water.seabed_albedo``) at finite ``ocean.depth``. A share
+  (`AUREOLE_SHARE`) of the directions after scattering is drawn instead from a narrow
+  lobe about the refracted sun, where the light the particles scatter forward out of
+  the sun's beams comes from, and weighted by the mixture's pdf (`scatter_sample`).
 - **The sun under water.** At every vertex below the interface (volume scattering,
   seabed, objects) a direction toward the surface is sampled from the lobe of the sun
   refracted by the Beckmann microfacets of a level sea (the sun disk sampled, a
@@ -73,12 +76,12 @@ Per path (one per pixel sample; ``render.reference_samples`` of them per pixel):
 - **Camera under water.** The same transport from inside: the primary ray starts in the
   medium and sees the surface from below (Snell's window, total internal reflection).
 - Russian roulette after ``RR_AFTER`` events (survival = the largest throughput channel,
-  at most ``RR_MAX``; unbiased); a path is cut after ``render.reference_bounces`` events
-  (default 256), the only bias besides the far plane and the march's sub-footprint
-  tolerance: measured on a flat sea's body (Chl 1, forward-peaked particles, the most
-  events), 16 events lost 15-20 % of it, 64 and 1024 differ by < 1e-5. Aerial
-  perspective (``sky.fog_density``, the physical sky's haze) is not in the reference:
-  compare with it off.
+  between ``RR_MIN`` and ``RR_MAX``; unbiased); a path is cut after
+  ``render.reference_bounces`` events (default 256), the only bias besides the far plane
+  and the march's sub-footprint tolerance: measured on a flat sea's body (Chl 1,
+  forward-peaked particles, the most events), 16 events lost 15-20 % of it, 64 and 1024
+  differ by < 1e-5. Aerial perspective (``sky.fog_density``, the physical sky's haze) is
+  not in the reference: compare with it off.
 
 Random numbers are hashes (`hashing.lowbias32`) of (``render.reference_seed``, pixel,
 sample, dimension), so an image depends on the seed and the sample count only, not on
@@ -137,6 +140,15 @@ COLD_NEWTON = wp.constant(4)
 """Newton steps of the first displacement inversion of a ray (no warm start) [1]."""
 WARM_NEWTON = wp.constant(2)
 """... and of every later one, warm-started from the previous displacement [1]."""
+AUREOLE_SHARE = 0.125
+"""Default share of the directions a scattering vertex draws from `AUREOLE_G`'s lobe
+about the refracted sun instead of the phase function (`scatter_sample`) [1]. Measured
+on the six views of tests/test_fast_vs_reference_under.py at 64 paths over 8 seeds, the
+spread of the regions' means fell from 0.02-0.16 to 0.01-0.08 of their values at 0.125
+(with `RR_MIN`); 0.25 did better in high sun but worse in low sun, 0.5 worse in all."""
+AUREOLE_G = wp.constant(0.9)
+"""Henyey-Greenstein asymmetry of that lobe [1]: about 6 degrees wide, as the refracted
+sun's forward-scattered glow blurred by the waves."""
 REFLECT_MIN = wp.constant(0.5)
 """Least probability of sampling the reflection at the interface [1]: reflection is chosen
 with probability max(F, REFLECT_MIN) and weighted by F over it (refraction by
@@ -151,6 +163,13 @@ RR_AFTER = wp.constant(3)
 """Scattering events before Russian roulette starts [1]."""
 RR_MAX = wp.constant(0.95)
 """Largest survival probability of Russian roulette [1]."""
+RR_MIN = wp.constant(0.25)
+"""Least survival probability of Russian roulette [1]. Without a floor a path whose
+throughput had fallen to 1e-3 survived once in a thousand with its weight raised a
+thousandfold, and under water its later vertices still meet the particles' forward peak
+toward the sun (62 /sr for g = 0.95): on the level view from 3 m down (Chl 1, sun 60
+degrees) the brightest 1 % of the pixels held 21-24 % of the image at 64 paths, 4 % with
+the floor, at the same cost (measured with roulette off: 3.7 % and 3-7 times the time)."""
 DIMS = 32
 """Random dimensions per path vertex [1]."""
 SAMPLE_CHUNK = 4
@@ -202,6 +221,10 @@ class RefParams:
     sun_cap: float
     """1 - cos(sun radius) = 2 sin^2(r / 2), without cancellation [1]."""
     sun_limb: float
+    sun_water: wp.vec3
+    """The refracted sun's direction in the water toward the surface (a level sea) [1]."""
+    aureole_share: float
+    """Share of a scattering vertex's directions drawn about ``sun_water`` (`AUREOLE_SHARE`)."""
     absorption: wp.vec3
     scattering: wp.vec3
     extinction: wp.vec3
@@ -507,6 +530,41 @@ def phase_sample(rp: RefParams, d: wp.vec3, u_channel: float, u_part: float, u_m
     p = phase_rgb(rp, wp.dot(w, d))
     pdf = mean3(p)
     return w, pdf, p / wp.max(pdf, 1.0e-30)
+
+
+@wp.func
+def aureole_share(rp: RefParams) -> float:
+    """``rp.aureole_share`` where there is a sun, else 0."""
+    return wp.where(rp.sun_on != 0, rp.aureole_share, 0.0)
+
+
+@wp.func
+def scatter_pdf(rp: RefParams, d: wp.vec3, w: wp.vec3) -> float:
+    """Density [1/sr] of `scatter_sample` choosing w after a ray along d scattered: the
+    mixture of the mean phase function and the aureole's lobe about ``sun_water``."""
+    q = aureole_share(rp)
+    return (1.0 - q) * mean3(phase_rgb(rp, wp.dot(w, d))) + q * hg(
+        wp.dot(w, rp.sun_water), AUREOLE_G)
+
+
+@wp.func
+def scatter_sample(rp: RefParams, d: wp.vec3, u_pick: float, u_channel: float,
+                   u_part: float, u_mu: float, u_phi: float):
+    """The next direction after a ray along d scattered: with probability
+    `aureole_share`, from a Henyey-Greenstein lobe (`AUREOLE_G`) about the refracted sun
+    (where the light scattered just below the sun's beams comes from: at 64 paths the
+    glow of the sun's forward-scattered light, reached by the phase function alone, made
+    single pixels 100-300 times the image's median), else `phase_sample`. Returns (w,
+    the mixture's pdf, phase / pdf per channel)."""
+    w = wp.vec3(0.0)
+    if u_pick < aureole_share(rp):
+        mu = hg_mu(AUREOLE_G, u_mu)
+        w = cone_direction(rp.sun_water, mu, wp.sqrt(wp.max(1.0 - mu * mu, 0.0)),
+                           2.0 * wp.pi * u_phi)
+    else:
+        w, _p, _r = phase_sample(rp, d, u_channel, u_part, u_mu, u_phi)
+    pdf = scatter_pdf(rp, d, w)
+    return w, pdf, phase_rgb(rp, wp.dot(w, d)) / wp.max(pdf, 1.0e-30)
 
 
 @wp.func
@@ -839,12 +897,14 @@ def trace_path(cam: camera.CameraParams, rp: RefParams, sky_table: wp.array2d(dt
                     ft, t_s, p_bs, vis = sun_through_surface(fields, rp, objects, object_count,
                                                              p, w, l, rp.max_distance)
                     if vis:
-                        weight = power_heuristic(p_s * p_lobe, mean3(ph) * p_s, mean3(ph) * p_bs)
+                        p_w = scatter_pdf(rp, d, w)
+                        weight = power_heuristic(p_s * p_lobe, p_w * p_s, p_w * p_bs)
                         contrib = wp.cw_mul(wp.cw_mul(ph, exp3(rp.extinction, t_s)), sun_w) * (
                             ft * weight / p_lobe)
                         radiance = radiance + wp.cw_mul(beta, contrib)
-            w, p_ph, ph_w = phase_sample(rp, d, rand01(key, base + 13), rand01(key, base + 14),
-                                         rand01(key, base + 15), rand01(key, base + 16))
+            w, p_ph, ph_w = scatter_sample(rp, d, rand01(key, base + 17),
+                                           rand01(key, base + 13), rand01(key, base + 14),
+                                           rand01(key, base + 15), rand01(key, base + 16))
             beta = wp.cw_mul(beta, ph_w)
             o = p
             d = w
@@ -993,7 +1053,7 @@ def trace_path(cam: camera.CameraParams, rp: RefParams, sky_table: wp.array2d(dt
             wx = 0.0
             wz = 0.0
         if bounce >= RR_AFTER:
-            survive = wp.min(max3(beta), RR_MAX)
+            survive = wp.clamp(max3(beta), RR_MIN, RR_MAX)
             if rand01(key, base + 8) >= survive:
                 break
             beta = beta / survive
@@ -1233,6 +1293,15 @@ def microfacet_covariance(frame: OceanFrame, roughness: float) -> np.ndarray:
     return cov
 
 
+def refracted_sun(sun_dir, ior: float) -> np.ndarray:
+    """Unit direction in the water toward the sun refracted by a level sea (up) [1]:
+    (l_x / n, sqrt(1 - (1 - l_y^2) / n^2), l_z / n), Snell's law."""
+    l = np.asarray(sun_dir, dtype=np.float64)
+    mu = math.sqrt(max(1.0 - (1.0 - float(l[1]) ** 2) / ior**2, 0.0))
+    out = np.array([l[0] / ior, mu, l[2] / ior])
+    return (out / np.linalg.norm(out)).astype(np.float32)
+
+
 def slope_bound(frame: OceanFrame) -> float:
     """The march's bound S on the surface's world slope (`SLOPE_MARGIN` times the sum over
     cascades of each one's largest texel slope, at most `SLOPE_CAP`)."""
@@ -1249,13 +1318,18 @@ class ReferenceRenderer(Renderer):
 
     Args beyond `Renderer`'s: ``samples`` (default ``render.reference_samples``),
     ``bounces`` (``render.reference_bounces``), ``seed`` (``render.reference_seed``),
-    ``medium`` (a `MediumRGB`; default `medium_from_config`).
+    ``medium`` (a `MediumRGB`; default `medium_from_config`), ``aureole_share`` (of
+    `scatter_sample`; default `AUREOLE_SHARE`: it changes the noise, not the mean).
     """
 
     def __init__(self, cfg: Config, device: str = "cpu", threads: int | None = None,
                  samples: int | None = None, bounces: int | None = None,
-                 seed: int | None = None, medium: MediumRGB | None = None):
+                 seed: int | None = None, medium: MediumRGB | None = None,
+                 aureole_share: float = AUREOLE_SHARE):
         super().__init__(cfg, device=device, threads=threads)
+        if not 0.0 <= aureole_share < 1.0:
+            raise ValueError(f"aureole_share must be in [0, 1), got {aureole_share}")
+        self.aureole_share = float(aureole_share)
         r = cfg.render
         self.samples = int(samples if samples is not None else r.reference_samples)
         self.bounces = int(bounces if bounces is not None else r.reference_bounces)
@@ -1299,6 +1373,9 @@ class ReferenceRenderer(Renderer):
         rp.sun_radius = float(sp.sun_angular_radius)
         rp.sun_cap = 2.0 * math.sin(0.5 * float(sp.sun_angular_radius)) ** 2
         rp.sun_limb = float(sp.sun_limb_darkening)
+        rp.sun_water = wp.vec3(*refracted_sun(np.array([sp.sun_dir[k] for k in range(3)]),
+                                              float(w.ior)))
+        rp.aureole_share = self.aureole_share
         disk = np.array([sp.sun_disk_color[k] for k in range(3)])
         rp.sun_on = int(bool(np.any(disk > 0.0)))
         mp = medium_params(self.medium)
@@ -1347,12 +1424,13 @@ class ReferenceRenderer(Renderer):
 def render_reference(cfg: Config, frame: OceanFrame, t: float = 0.0, spp: int | None = None,
                      seed: int | None = None, device: str = "cpu", *,
                      medium: MediumRGB | None = None, bounces: int | None = None,
-                     threads: int | None = None) -> np.ndarray:
+                     threads: int | None = None,
+                     aureole_share: float = AUREOLE_SHARE) -> np.ndarray:
     """The reference image (H x W x 3 float32, linear, E0/sr) of ``frame`` at time ``t``
     [s] with ``spp`` paths per pixel (default ``render.reference_samples``) and random
     ``seed`` (default ``render.reference_seed``)."""
     r = ReferenceRenderer(cfg, device=device, threads=threads, samples=spp, bounces=bounces,
-                          seed=seed, medium=medium)
+                          seed=seed, medium=medium, aureole_share=aureole_share)
     return r.render(frame, t)
 
 
