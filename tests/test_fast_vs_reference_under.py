@@ -131,6 +131,16 @@ on less sun off for the sun's part, sun.intensity 0 for the sky's).
   now 1.12 and 0.80-0.86: strict xfails), the window's level 1.20 +- 0.13 read 1.09
   (now 1.22 +- 0.06: a strict xfail). Three estimators agree on these means (the old
   one over 8 seeds, roulette off, and the new one), so they are the fast path's gaps.
+- Split by the fast path's passes (128 paths, seed 3): Chl 1's sun region is the water's
+  own light along the ray (the fog pass 2.16 of the reference; surface 0.035), the clear
+  one's 0.83 of it plus 0.45 through the surface; level and down are the water's light
+  alone (0.80-0.93). Narrowing the slope covariance that refracts the sun and sky into
+  the solve by 0.8 / 0.6 took the low sun's Chl 1 sun region 2.19 -> 1.79 -> 1.42 and
+  its ring 1.06 -> 0.96 -> 0.86, but level 0.84 -> 0.79 -> 0.74 and down 0.80 -> 0.78 ->
+  0.75 (clear: sun 1.30 -> 1.13 -> 0.97, level 0.86 -> 0.82 -> 0.77): as with the beams
+  cast on the reference's surface, the reference has less light scattered 13-20 degrees
+  from the refracted sun near the surface and more everywhere else than the solve, and
+  neither the beams' spread nor the peak's cone (below) moves both toward 1.
 - Before the solve (single scattering of a delta-Eddington-scaled medium plus an
   isotropic multiple-scattering source sized to the body above), the low sun's ring /
   level / down read 0.73 / 0.60 / 0.74 (Chl 1) and 0.80 / 0.74 / 0.86 (clear), the flat
