@@ -514,11 +514,10 @@ def hg_mu(g: float, u: float) -> float:
 
 
 @wp.func
-def phase_sample(rp: RefParams, d: wp.vec3, u_channel: float, u_part: float, u_mu: float,
-                 u_phi: float):
-    """A new propagation direction after scattering a ray travelling along d: one
-    channel's phase function sampled, weighted by the mean pdf of the three: (w, pdf,
-    phase / pdf per channel)."""
+def phase_direction(rp: RefParams, d: wp.vec3, u_channel: float, u_part: float, u_mu: float,
+                    u_phi: float) -> wp.vec3:
+    """A new propagation direction after scattering a ray travelling along d, from one
+    channel's phase function (picked by u_channel): density mean3(`phase_rgb`)."""
     c = wp.min(int(u_channel * 3.0), 2)
     mu = wp.float32(0.0)
     if u_part < rp.molecular_fraction[c]:
@@ -526,7 +525,15 @@ def phase_sample(rp: RefParams, d: wp.vec3, u_channel: float, u_part: float, u_m
     else:
         mu = hg_mu(rp.particle_g[c], u_mu)
     sin_t = wp.sqrt(wp.max(1.0 - mu * mu, 0.0))
-    w = cone_direction(d, mu, sin_t, 2.0 * wp.pi * u_phi)
+    return cone_direction(d, mu, sin_t, 2.0 * wp.pi * u_phi)
+
+
+@wp.func
+def phase_sample(rp: RefParams, d: wp.vec3, u_channel: float, u_part: float, u_mu: float,
+                 u_phi: float):
+    """`phase_direction` weighted by the mean pdf of the three channels: (w, pdf,
+    phase / pdf per channel)."""
+    w = phase_direction(rp, d, u_channel, u_part, u_mu, u_phi)
     p = phase_rgb(rp, wp.dot(w, d))
     pdf = mean3(p)
     return w, pdf, p / wp.max(pdf, 1.0e-30)
@@ -539,12 +546,12 @@ def aureole_share(rp: RefParams) -> float:
 
 
 @wp.func
-def scatter_pdf(rp: RefParams, d: wp.vec3, w: wp.vec3) -> float:
-    """Density [1/sr] of `scatter_sample` choosing w after a ray along d scattered: the
-    mixture of the mean phase function and the aureole's lobe about ``sun_water``."""
+def scatter_pdf(rp: RefParams, phase: wp.vec3, w: wp.vec3) -> float:
+    """Density [1/sr] of `scatter_sample` choosing w, ``phase`` the `phase_rgb` of w's
+    scattering angle: the mixture of the mean phase function and the aureole's lobe
+    about ``sun_water``."""
     q = aureole_share(rp)
-    return (1.0 - q) * mean3(phase_rgb(rp, wp.dot(w, d))) + q * hg(
-        wp.dot(w, rp.sun_water), AUREOLE_G)
+    return (1.0 - q) * mean3(phase) + q * hg(wp.dot(w, rp.sun_water), AUREOLE_G)
 
 
 @wp.func
@@ -562,9 +569,10 @@ def scatter_sample(rp: RefParams, d: wp.vec3, u_pick: float, u_channel: float,
         w = cone_direction(rp.sun_water, mu, wp.sqrt(wp.max(1.0 - mu * mu, 0.0)),
                            2.0 * wp.pi * u_phi)
     else:
-        w, _p, _r = phase_sample(rp, d, u_channel, u_part, u_mu, u_phi)
-    pdf = scatter_pdf(rp, d, w)
-    return w, pdf, phase_rgb(rp, wp.dot(w, d)) / wp.max(pdf, 1.0e-30)
+        w = phase_direction(rp, d, u_channel, u_part, u_mu, u_phi)
+    p = phase_rgb(rp, wp.dot(w, d))
+    pdf = scatter_pdf(rp, p, w)
+    return w, pdf, p / wp.max(pdf, 1.0e-30)
 
 
 @wp.func
@@ -897,7 +905,7 @@ def trace_path(cam: camera.CameraParams, rp: RefParams, sky_table: wp.array2d(dt
                     ft, t_s, p_bs, vis = sun_through_surface(fields, rp, objects, object_count,
                                                              p, w, l, rp.max_distance)
                     if vis:
-                        p_w = scatter_pdf(rp, d, w)
+                        p_w = scatter_pdf(rp, ph, w)
                         weight = power_heuristic(p_s * p_lobe, p_w * p_s, p_w * p_bs)
                         contrib = wp.cw_mul(wp.cw_mul(ph, exp3(rp.extinction, t_s)), sun_w) * (
                             ft * weight / p_lobe)
